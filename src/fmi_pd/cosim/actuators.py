@@ -55,13 +55,15 @@ class PWM(Block):
                              f"{u_max}, {self.u_min}")
         self.quantize = bool(quantize)
         super().__init__(["u"], ["y"])
-        self._t0, self._h, self._k = 0.0, 1.0, 1
+        self._span = self.u_max - self.u_min
+        self._high, self._low = (self.u_max,), (self.u_min,)
+        self._t0, self._inv_h, self._k = 0.0, 1.0, 1
 
     def start(self, t0: float, h: float) -> None:
         k = round(self.period / h)
         if k < 1 or abs(k * h - self.period) > 1e-9 * self.period:
             raise InputError(f"PWM: period {self.period:g} is not a multiple of the step {h:g}")
-        self._t0, self._h, self._k = t0, h, int(k)
+        self._t0, self._inv_h, self._k = t0, 1.0 / h, int(k)
         self.sample_time = h  # evaluated at every step, held over the integrator's stages
 
     def initial_state(self) -> Floats:
@@ -69,22 +71,30 @@ class PWM(Block):
 
     def duty(self, u: float) -> float:
         """The duty cycle ``delta`` of the held input `u`."""
-        return min(max((u - self.u_min) / (self.u_max - self.u_min), 0.0), 1.0)
-
-    def _phase(self, t: float) -> int:
-        return round((t - self._t0) / self._h) % self._k
+        delta = (u - self.u_min) / self._span
+        return 0.0 if delta < 0.0 else 1.0 if delta > 1.0 else delta
 
     def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
-        j = self._phase(t)
-        delta = self.duty(u[0]) if j == 0 else x[0]
+        # Called at every step: written out for speed (no helper calls on the usual path).
+        j = round((t - self._t0) * self._inv_h) % self._k  # the step's place in its period
+        if j:
+            delta = x[0]
+        else:
+            delta = (u[0] - self.u_min) / self._span
+            delta = 0.0 if delta < 0.0 else 1.0 if delta > 1.0 else delta
         high = delta * self._k - j  # the part of step j that is high
         if self.quantize:
             high = 1.0 if high >= 0.5 else 0.0
-        high = min(max(high, 0.0), 1.0)
-        return (self.u_min + (self.u_max - self.u_min) * high,)
+        if high >= 1.0:
+            return self._high
+        if high <= 0.0:
+            return self._low
+        return (self.u_min + self._span * high,)
 
     def update(self, t: float, x: Floats, u: Floats) -> Floats:
-        return (self.duty(u[0]),) if self._phase(t) == 0 else x
+        if round((t - self._t0) * self._inv_h) % self._k:
+            return x
+        return (self.duty(u[0]),)
 
 
 class DCMotor(Block):

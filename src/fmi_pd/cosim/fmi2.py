@@ -2,8 +2,9 @@
 
 fmpy is used only to read ``modelDescription.xml`` and to unzip the FMU; the shared library is
 loaded here with :mod:`ctypes`, every ``fmi2*`` function is bound once with its
-``argtypes``/``restype``, and the calls that run at every step take pointers prepared in advance
-(:class:`RealValues`), so that a step allocates no Python lists for FMU I/O.
+``argtypes``/``restype``, and the calls that run at every step go through a second binding
+without ``argtypes`` and take ctypes arguments prepared in advance (:class:`RealValues`, the
+instance's time and step), so that a step converts and allocates nothing for FMU I/O.
 
 Every call checks its status: ``fmi2OK`` and ``fmi2Warning`` go on (warnings stay in the log),
 anything else raises :class:`FMIError`, which names the function, the instance and the last
@@ -50,6 +51,7 @@ from fmi_pd.cosim.fmi_common import (
     FMUBinaryBase,
     FMUInstanceBase,
     ValuesBuffer,
+    as_pointer,
     status_name,
 )
 from fmi_pd.errors import FmiPdError, InputError
@@ -140,7 +142,10 @@ _CO_SIMULATION = {
     "fmi2DoStep": (c_int, [c_void_p, c_double, c_double, c_int]),
 }
 _OPTIONAL = frozenset({"fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate",
-             "fmi2GetDirectionalDerivative"})
+                       "fmi2GetDirectionalDerivative"})
+_PER_STEP = frozenset({"fmi2GetReal", "fmi2SetReal", "fmi2DoStep", "fmi2SetTime",
+                       "fmi2SetContinuousStates", "fmi2GetDerivatives",
+                       "fmi2CompletedIntegratorStep", "fmi2GetDirectionalDerivative"})
 
 
 # ---------------------------------------------------------------------- errors --
@@ -214,6 +219,7 @@ class FMU2Binary(FMUBinaryBase):
     co_simulation_functions = _CO_SIMULATION
     model_exchange_functions = _MODEL_EXCHANGE
     optional_functions = _OPTIONAL
+    per_step_functions = _PER_STEP
 
     def interface(self, kind: str):
         """fmpy's ``CoSimulation`` (``kind="CS"``) or ``ModelExchange`` (``"ME"``) description.
@@ -269,12 +275,18 @@ class FMU2Instance(FMUInstanceBase):
         if not c:
             raise FMIError("fmi2Instantiate", name, 3, self._problem())
         self._c = c_void_p(c)
-        # Prepared for the per-step calls.
-        self._doStep = self._f.get("fmi2DoStep")
-        self._setTime = self._f.get("fmi2SetTime")
-        self._setStates = self._f.get("fmi2SetContinuousStates")
-        self._getDerivatives = self._f.get("fmi2GetDerivatives")
-        self._completed = self._f.get("fmi2CompletedIntegratorStep")
+        # Prepared for the per-step calls: functions without argument conversion, and their
+        # arguments as ctypes objects of exactly the C types (the time and step are set in
+        # place, t_n is computed by the caller).
+        self._doStep = self._step_f.get("fmi2DoStep")
+        self._setTime = self._step_f.get("fmi2SetTime")
+        self._setStates = self._step_f.get("fmi2SetContinuousStates")
+        self._getDerivatives = self._step_f.get("fmi2GetDerivatives")
+        self._completed = self._step_f.get("fmi2CompletedIntegratorStep")
+        self._directional = self._step_f.get("fmi2GetDirectionalDerivative")
+        self._time, self._step = c_double(), c_double()
+        self._true = c_int(_TRUE)
+        self._n_states = c_size_t(self.n_states)
         self._flags = (c_int * 2)()
         self._flag_ptrs = (ctypes.cast(self._flags, c_void_p),
                            c_void_p(ctypes.addressof(self._flags) + ctypes.sizeof(c_int)))
@@ -317,26 +329,28 @@ class FMU2Instance(FMUInstanceBase):
     # -- Co-Simulation ------------------------------------------------------------------
     def do_step(self, t: float, h: float) -> None:
         """``fmi2DoStep(t, h, noSetFMUStatePriorToCurrentPoint=true)``."""
-        status = self._doStep(self._c, t, h, _TRUE)
+        self._time.value, self._step.value = t, h
+        status = self._doStep(self._c, self._time, self._step, self._true)
         if status:
             self.check(status, "fmi2DoStep")
 
     # -- Model Exchange -----------------------------------------------------------------
     def set_time(self, t: float) -> None:
         """``fmi2SetTime``."""
-        status = self._setTime(self._c, t)
+        self._time.value = t
+        status = self._setTime(self._c, self._time)
         if status:
             self.check(status, "fmi2SetTime")
 
     def set_continuous_states(self, x: ctypes.Array | c_void_p) -> None:
         """``fmi2SetContinuousStates`` from `x` (``n_states`` doubles: ctypes array or pointer)."""
-        status = self._setStates(self._c, x, self.n_states)
+        status = self._setStates(self._c, as_pointer(x), self._n_states)
         if status:
             self.check(status, "fmi2SetContinuousStates")
 
     def get_derivatives(self, dx: ctypes.Array | c_void_p) -> None:
         """``fmi2GetDerivatives`` into `dx` (``n_states`` doubles: a ctypes array or pointer)."""
-        status = self._getDerivatives(self._c, dx, self.n_states)
+        status = self._getDerivatives(self._c, as_pointer(dx), self._n_states)
         if status:
             self.check(status, "fmi2GetDerivatives")
 
@@ -348,7 +362,7 @@ class FMU2Instance(FMUInstanceBase):
 
     def completed_integrator_step(self) -> tuple[bool, bool]:
         """``fmi2CompletedIntegratorStep``: ``(enterEventMode, terminateSimulation)``."""
-        status = self._completed(self._c, _TRUE, *self._flag_ptrs)
+        status = self._completed(self._c, self._true, *self._flag_ptrs)
         if status:
             self.check(status, "fmi2CompletedIntegratorStep")
         return bool(self._flags[0]), bool(self._flags[1])
@@ -391,8 +405,10 @@ class FMU2Instance(FMUInstanceBase):
         `unknowns` and `knowns` give the value references; `seed` (``len(knowns)`` doubles)
         and `result` (``len(unknowns)`` doubles) are prepared ctypes arrays.
         """
-        status = self._optional("fmi2GetDirectionalDerivative")(
-            self._c, unknowns.vr, unknowns.n, knowns.vr, knowns.n, seed, result)
+        if self._directional is None:
+            self._optional("fmi2GetDirectionalDerivative")  # raises: not exported
+        status = self._directional(self._c, unknowns.vr, unknowns._n, knowns.vr, knowns._n,
+                                   as_pointer(seed), as_pointer(result))
         if status:
             self.check(status, "fmi2GetDirectionalDerivative")
 
@@ -424,16 +440,16 @@ class RealValues(ValuesBuffer):
     def __init__(self, instance: FMU2Instance, names: Sequence[str],
                  buffer: ctypes.Array | None = None, offset: int = 0) -> None:
         super().__init__(instance, names, buffer, offset,
-                         instance._f["fmi2GetReal"], instance._f["fmi2SetReal"])
+                         instance._step_f["fmi2GetReal"], instance._step_f["fmi2SetReal"])
 
     def get(self) -> None:
         """``fmi2GetReal`` into :attr:`values`."""
-        status = self._get(self.instance._c, self._vr_p, self.n, self._values_p)
+        status = self._get(self.instance._c, self._vr_p, self._n, self._values_p)
         if status:
             self.instance.check(status, "fmi2GetReal")
 
     def set(self) -> None:
         """``fmi2SetReal`` from :attr:`values`."""
-        status = self._set(self.instance._c, self._vr_p, self.n, self._values_p)
+        status = self._set(self.instance._c, self._vr_p, self._n, self._values_p)
         if status:
             self.instance.check(status, "fmi2SetReal")

@@ -60,7 +60,7 @@ from typing import Sequence
 import numpy as np
 
 from fmi_pd.cosim.fmi2 import FMIError, LogRecord
-from fmi_pd.cosim.fmi_common import FMUBinaryBase, FMUInstanceBase, ValuesBuffer
+from fmi_pd.cosim.fmi_common import FMUBinaryBase, FMUInstanceBase, ValuesBuffer, as_pointer
 from fmi_pd.fmufile import FmuArchive
 
 __all__ = [
@@ -141,7 +141,10 @@ _CO_SIMULATION = {
     "fmi3DoStep": (c_int, [c_void_p, c_double, c_double, c_bool, _P, _P, _P, _P]),
 }
 _OPTIONAL = frozenset({"fmi3GetFMUState", "fmi3SetFMUState", "fmi3FreeFMUState",
-             "fmi3GetDirectionalDerivative"})
+                       "fmi3GetDirectionalDerivative"})
+_PER_STEP = frozenset({"fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep", "fmi3SetTime",
+                       "fmi3SetContinuousStates", "fmi3GetContinuousStateDerivatives",
+                       "fmi3CompletedIntegratorStep", "fmi3GetDirectionalDerivative"})
 
 
 # ---------------------------------------------------------------------- errors --
@@ -201,6 +204,7 @@ class FMU3Binary(FMUBinaryBase):
     co_simulation_functions = _CO_SIMULATION
     model_exchange_functions = _MODEL_EXCHANGE
     optional_functions = _OPTIONAL
+    per_step_functions = _PER_STEP
 
     def _library_path(self, kind: str, identifier: str) -> Path:
         return self.unzip_dir / self.archive.require_binary("CoSimulation" if kind == "CS"
@@ -248,12 +252,17 @@ class FMU3Instance(FMUInstanceBase):
         if not c:
             raise FMI3Error(function, name, _ERROR, self._problem())
         self._c = c_void_p(c)
-        # Prepared for the per-step calls.
-        self._doStep = self._f.get("fmi3DoStep")
-        self._setTime = self._f.get("fmi3SetTime")
-        self._setStates = self._f.get("fmi3SetContinuousStates")
-        self._getDerivatives = self._f.get("fmi3GetContinuousStateDerivatives")
-        self._completed = self._f.get("fmi3CompletedIntegratorStep")
+        # Prepared for the per-step calls: functions without argument conversion, and their
+        # arguments as ctypes objects of exactly the C types (see fmi2.FMU2Instance).
+        self._doStep = self._step_f.get("fmi3DoStep")
+        self._setTime = self._step_f.get("fmi3SetTime")
+        self._setStates = self._step_f.get("fmi3SetContinuousStates")
+        self._getDerivatives = self._step_f.get("fmi3GetContinuousStateDerivatives")
+        self._completed = self._step_f.get("fmi3CompletedIntegratorStep")
+        self._directional = self._step_f.get("fmi3GetDirectionalDerivative")
+        self._time, self._step = c_double(), c_double()
+        self._true = c_bool(True)
+        self._n_states = c_size_t(self.n_states)
         self._flags = (c_bool * 3)()  # enterEventMode / eventHandlingNeeded, terminate, early
         self._last_time = c_double()
         self._flag_ptrs = tuple(ctypes.byref(self._flags, i * ctypes.sizeof(c_bool))
@@ -305,7 +314,9 @@ class FMU3Instance(FMUInstanceBase):
         :class:`FMI3Error`.
         """
         flags = self._flags
-        status = self._doStep(self._c, t, h, True, *self._flag_ptrs, self._last_time_ptr)
+        self._time.value, self._step.value = t, h
+        status = self._doStep(self._c, self._time, self._step, self._true, *self._flag_ptrs,
+                              self._last_time_ptr)
         if status:
             self.check(status, "fmi3DoStep")
         if flags[1] or flags[2]:
@@ -318,19 +329,20 @@ class FMU3Instance(FMUInstanceBase):
     # -- Model Exchange -----------------------------------------------------------------
     def set_time(self, t: float) -> None:
         """``fmi3SetTime``."""
-        status = self._setTime(self._c, t)
+        self._time.value = t
+        status = self._setTime(self._c, self._time)
         if status:
             self.check(status, "fmi3SetTime")
 
     def set_continuous_states(self, x: ctypes.Array | c_void_p) -> None:
         """``fmi3SetContinuousStates`` from `x` (``n_states`` doubles: ctypes array or pointer)."""
-        status = self._setStates(self._c, x, self.n_states)
+        status = self._setStates(self._c, as_pointer(x), self._n_states)
         if status:
             self.check(status, "fmi3SetContinuousStates")
 
     def get_derivatives(self, dx: ctypes.Array | c_void_p) -> None:
         """``fmi3GetContinuousStateDerivatives`` into `dx` (``n_states`` doubles)."""
-        status = self._getDerivatives(self._c, dx, self.n_states)
+        status = self._getDerivatives(self._c, as_pointer(dx), self._n_states)
         if status:
             self.check(status, "fmi3GetContinuousStateDerivatives")
 
@@ -342,7 +354,7 @@ class FMU3Instance(FMUInstanceBase):
 
     def completed_integrator_step(self) -> tuple[bool, bool]:
         """``fmi3CompletedIntegratorStep``: ``(enterEventMode, terminateSimulation)``."""
-        status = self._completed(self._c, True, *self._flag_ptrs[:2])
+        status = self._completed(self._c, self._true, *self._flag_ptrs[:2])
         if status:
             self.check(status, "fmi3CompletedIntegratorStep")
         return bool(self._flags[0]), bool(self._flags[1])
@@ -387,9 +399,10 @@ class FMU3Instance(FMUInstanceBase):
         `unknowns` and `knowns` give the value references; `seed` (``len(knowns)`` doubles)
         and `result` (``len(unknowns)`` doubles) are prepared ctypes arrays.
         """
-        status = self._optional("fmi3GetDirectionalDerivative")(
-            self._c, unknowns.vr, unknowns.n, knowns.vr, knowns.n, seed, knowns.n,
-            result, unknowns.n)
+        if self._directional is None:
+            self._optional("fmi3GetDirectionalDerivative")  # raises: not exported
+        status = self._directional(self._c, unknowns.vr, unknowns._n, knowns.vr, knowns._n,
+                                   as_pointer(seed), knowns._n, as_pointer(result), unknowns._n)
         if status:
             self.check(status, "fmi3GetDirectionalDerivative")
 
@@ -412,16 +425,16 @@ class Float64Values(ValuesBuffer):
     def __init__(self, instance: FMU3Instance, names: Sequence[str],
                  buffer: ctypes.Array | None = None, offset: int = 0) -> None:
         super().__init__(instance, names, buffer, offset,
-                         instance._f["fmi3GetFloat64"], instance._f["fmi3SetFloat64"])
+                         instance._step_f["fmi3GetFloat64"], instance._step_f["fmi3SetFloat64"])
 
     def get(self) -> None:
         """``fmi3GetFloat64`` into :attr:`values`."""
-        status = self._get(self.instance._c, self._vr_p, self.n, self._values_p, self.n)
+        status = self._get(self.instance._c, self._vr_p, self._n, self._values_p, self._n)
         if status:
             self.instance.check(status, "fmi3GetFloat64")
 
     def set(self) -> None:
         """``fmi3SetFloat64`` from :attr:`values`."""
-        status = self._set(self.instance._c, self._vr_p, self.n, self._values_p, self.n)
+        status = self._set(self.instance._c, self._vr_p, self._n, self._values_p, self._n)
         if status:
             self.instance.check(status, "fmi3SetFloat64")

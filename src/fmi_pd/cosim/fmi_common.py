@@ -5,7 +5,8 @@ package drives them, so the version-independent parts live here:
 
 * :func:`status_name` and :func:`dlclose`;
 * :class:`FMUBinaryBase`: unzip the FMU, load its shared library once and bind every function
-  of a version's table, make instances, look value references up, clean up;
+  of a version's table (the per-step ones also without argument conversion, see
+  :meth:`FMUBinaryBase.step_functions`), make instances, look value references up, clean up;
 * :class:`FMUInstanceBase`: the log the logger callback fills, status checks, optional calls;
 * :class:`ValuesBuffer`: value references and values prepared once for the per-step get/set.
 
@@ -21,7 +22,7 @@ import shutil
 import tempfile
 import weakref
 from collections import deque
-from ctypes import c_double, c_uint, c_void_p
+from ctypes import c_double, c_size_t, c_uint, c_void_p
 from pathlib import Path
 from typing import Any, Callable, ClassVar, Sequence, TypeVar
 
@@ -36,6 +37,7 @@ __all__ = [
     "FMUBinaryBase",
     "FMUInstanceBase",
     "ValuesBuffer",
+    "as_pointer",
     "dlclose",
     "status_name",
 ]
@@ -64,6 +66,16 @@ def status_name(names: Sequence[str], status: int) -> str:
     str
     """
     return names[status] if 0 <= status < len(names) else str(status)
+
+
+def as_pointer(x: Any) -> Any:
+    """`x` as an argument for a pointer parameter of a function bound without ``argtypes``.
+
+    ctypes arrays, ``c_void_p`` objects and ``byref`` results pass as they are; an address
+    given as a Python int becomes a ``c_void_p`` (passed as is, ctypes would pass a C ``int``
+    and cut a 64-bit address).
+    """
+    return c_void_p(x) if type(x) is int else x
 
 
 def dlclose(library: ctypes.CDLL) -> None:
@@ -111,6 +123,8 @@ class FMUBinaryBase:
     model_exchange_functions: ClassVar[FunctionTable]
     #: Functions a binary need not export (their methods raise if called).
     optional_functions: ClassVar[frozenset[str]]
+    #: The functions called at every step (all return a status), see :meth:`step_functions`.
+    per_step_functions: ClassVar[frozenset[str]]
 
     def __init__(self, fmu: str | Path, unzip_dir: str | Path | None = None) -> None:
         self.path = Path(fmu)
@@ -124,7 +138,7 @@ class FMUBinaryBase:
         self.unzip_dir = Path(tempfile.mkdtemp(prefix="fmi-pd-fmu-") if unzip_dir is None
                               else unzip_dir)
         self._instances: list[FMUInstanceBase] = []
-        self._libraries: dict[str, tuple[ctypes.CDLL, dict]] = {}
+        self._libraries: dict[str, tuple[ctypes.CDLL, dict, dict]] = {}
         # Remove our unzipped copy even if close() is never called (at the latest at exit).
         self._remove_dir = weakref.finalize(self, shutil.rmtree, str(self.unzip_dir), True) \
             if self._own_dir else None
@@ -183,7 +197,7 @@ class FMUBinaryBase:
         identifier = self.interface(kind).modelIdentifier
         if identifier not in self._libraries:
             library = ctypes.CDLL(str(self._library_path(kind, identifier)))
-            table = {}
+            table, untyped = {}, {}
             for name, (restype, argtypes) in {**self.common_functions,
                                               **self.model_exchange_functions,
                                               **self.co_simulation_functions}.items():
@@ -191,7 +205,10 @@ class FMUBinaryBase:
                 if function is not None:
                     function.restype, function.argtypes = restype, argtypes
                     table[name] = function
-            self._libraries[identifier] = (library, table)
+                    if name in self.per_step_functions:
+                        untyped[name] = library[name]  # a second function object
+                        untyped[name].restype = ctypes.c_int
+            self._libraries[identifier] = (library, table, untyped)
         table = self._libraries[identifier][1]
         required = {**self.common_functions,
                     **(self.co_simulation_functions if kind == "CS"
@@ -201,6 +218,28 @@ class FMUBinaryBase:
             raise InputError(f"{self.path.name}: the {kind} binary {identifier} does not export "
                              f"{', '.join(missing)}")
         return table
+
+    def step_functions(self, kind: str) -> dict:
+        """The per-step functions of interface `kind`, bound *without* ``argtypes``.
+
+        With ``argtypes`` set, ctypes converts every argument at every call, which costs about
+        half a microsecond a call, as much as a small model's whole step. These second bindings
+        convert nothing: the callers (the per-step methods of the instances and value buffers)
+        pass only ctypes objects of exactly the C types (``c_double``, ``c_size_t``, ``c_int``
+        or ``c_bool`` objects, arrays, pointers) made in advance.
+
+        Parameters
+        ----------
+        kind : {"CS", "ME"}
+
+        Returns
+        -------
+        dict
+            C function name -> ctypes function returning ``int`` (the status).
+        """
+        identifier = self.interface(kind).modelIdentifier
+        self.functions(kind)
+        return self._libraries[identifier][2]
 
     def instantiate(self, kind: str = "CS", name: str | None = None,
                     logging_on: bool = False) -> Any:
@@ -252,7 +291,7 @@ class FMUBinaryBase:
         for instance in self._instances:
             instance.free()
         self._instances.clear()
-        for library, _ in self._libraries.values():
+        for library, _, _ in self._libraries.values():
             dlclose(library)
         self._libraries.clear()
         if self._remove_dir is not None:
@@ -300,6 +339,7 @@ class FMUInstanceBase:
         self._last_problem: Any = None
         self._c: c_void_p | None = None
         self._f = binary.functions(kind)
+        self._step_f = binary.step_functions(kind)  # no argument conversion: see there
         md = binary.model_description
         self.n_states = len(md.derivatives)
         self.n_event_indicators = int(md.numberOfEventIndicators or 0)
@@ -396,7 +436,8 @@ class ValuesBuffer:
     offset : int
         First index in `buffer`.
     get_function, set_function : ctypes function
-        The instance's bound get and set functions of these values.
+        The instance's get and set functions of these values, bound without ``argtypes``
+        (:meth:`FMUBinaryBase.step_functions`): the arguments are made here, as ctypes objects.
 
     Attributes
     ----------
@@ -427,6 +468,7 @@ class ValuesBuffer:
         self.array = np.ctypeslib.as_array(self.values)[: self.n]
         self._vr_p = ctypes.cast(self.vr, c_void_p)
         self._values_p = ctypes.cast(self.values, c_void_p)
+        self._n = c_size_t(self.n)
         self._get = get_function
         self._set = set_function
 

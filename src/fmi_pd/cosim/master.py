@@ -546,7 +546,11 @@ class _PythonRunner:
 
     def _evaluate_sampled(self, n: int, t: float) -> None:
         if n % self.k == 0:  # between hits the outputs hold; sampled blocks skip stages
-            self._write(self.outputs(t, self.discrete, self.inputs(self.values)))
+            y = self.outputs(t, self.discrete, self.inputs(self.values))
+            try:
+                self.values[self.lo:self.hi] = y
+            except (TypeError, ValueError):
+                self._write(y)
 
     def update(self, n: int, t: float) -> None:
         if n % self.k == 0:
@@ -589,6 +593,14 @@ class _FMURunner:
             self.jacobian = (self.instance.real_values(of), self.instance.real_values(wrt),
                              (ctypes.c_double * len(wrt))(), (ctypes.c_double * len(of))(),
                              lo + len(block.variable_outputs))
+        # The per-step methods, chosen once (the common case, a plant stepped at every step
+        # whose outputs do not feed through, needs no checks).
+        self.get_outputs = self.outputs.get
+        if self.k is None and not self.feeds_through and self.jacobian is None:
+            self.evaluate = self._evaluate_plain
+        if self.k is None:
+            self.set_inputs = self._set_inputs_every_step
+            self.advance = self._advance_every_step
         if states is not None:
             offset = _DOUBLE * states[0]
             self.state_ptr = ctypes.c_void_p(ctypes.addressof(run.state) + offset)
@@ -646,6 +658,9 @@ class _FMURunner:
         if self.jacobian is not None:
             self._jacobian()
 
+    def _evaluate_plain(self, n: int, t: float) -> None:
+        self.get_outputs()
+
     def _set_inputs(self) -> None:
         """``fmi2SetReal`` of the connected inputs, when one of them changed."""
         values, current, changed = self.run.values, self.inputs.values, False
@@ -672,6 +687,12 @@ class _FMURunner:
         """CS, at its sample hits: ``fmi2DoStep(t_n, T)``."""
         if self.k is None or n % self.k == 0:
             self.instance.do_step(t, self.step)
+
+    def _set_inputs_every_step(self, n: int) -> None:
+        self._set_inputs()
+
+    def _advance_every_step(self, n: int, t: float) -> None:
+        self.instance.do_step(t, self.step)
 
     def _jacobian(self) -> None:
         of, wrt, seed, column, lo = self.jacobian
