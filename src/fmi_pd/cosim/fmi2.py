@@ -44,7 +44,6 @@ from ctypes import (
 from pathlib import Path
 from typing import ClassVar, NamedTuple, Sequence
 
-import numpy as np
 from fmpy import platform, sharedLibraryExtension
 
 from fmi_pd.cosim.fmi_common import (
@@ -258,6 +257,15 @@ class FMU2Instance(FMUInstanceBase):
     """
 
     error_type = FMIError
+    c_names = {
+        "free": "fmi2FreeInstance", "exit_initialization": "fmi2ExitInitializationMode",
+        "terminate": "fmi2Terminate", "reset": "fmi2Reset", "set_time": "fmi2SetTime",
+        "set_states": "fmi2SetContinuousStates", "get_states": "fmi2GetContinuousStates",
+        "get_derivatives": "fmi2GetDerivatives", "enter_event_mode": "fmi2EnterEventMode",
+        "enter_continuous_time_mode": "fmi2EnterContinuousTimeMode",
+        "get_fmu_state": "fmi2GetFMUstate", "set_fmu_state": "fmi2SetFMUstate",
+        "free_fmu_state": "fmi2FreeFMUstate",
+    }
 
     def __init__(self, binary: FMU2Binary, kind: str, name: str, logging_on: bool) -> None:
         super().__init__(binary, kind, name)
@@ -275,18 +283,11 @@ class FMU2Instance(FMUInstanceBase):
         if not c:
             raise FMIError("fmi2Instantiate", name, 3, self._problem())
         self._c = c_void_p(c)
-        # Prepared for the per-step calls: functions without argument conversion, and their
-        # arguments as ctypes objects of exactly the C types (the time and step are set in
-        # place, t_n is computed by the caller).
+        # Prepared for the per-step calls of this version (the base prepares the others).
         self._doStep = self._step_f.get("fmi2DoStep")
-        self._setTime = self._step_f.get("fmi2SetTime")
-        self._setStates = self._step_f.get("fmi2SetContinuousStates")
-        self._getDerivatives = self._step_f.get("fmi2GetDerivatives")
         self._completed = self._step_f.get("fmi2CompletedIntegratorStep")
         self._directional = self._step_f.get("fmi2GetDirectionalDerivative")
-        self._time, self._step = c_double(), c_double()
         self._true = c_int(_TRUE)
-        self._n_states = c_size_t(self.n_states)
         self._flags = (c_int * 2)()
         self._flag_ptrs = (ctypes.cast(self._flags, c_void_p),
                            c_void_p(ctypes.addressof(self._flags) + ctypes.sizeof(c_int)))
@@ -301,24 +302,6 @@ class FMU2Instance(FMUInstanceBase):
     def enter_initialization_mode(self) -> None:
         """``fmi2EnterInitializationMode``."""
         self._call("fmi2EnterInitializationMode")
-
-    def exit_initialization_mode(self) -> None:
-        """``fmi2ExitInitializationMode``."""
-        self._call("fmi2ExitInitializationMode")
-
-    def terminate(self) -> None:
-        """``fmi2Terminate``."""
-        self._call("fmi2Terminate")
-
-    def reset(self) -> None:
-        """``fmi2Reset``."""
-        self._call("fmi2Reset")
-
-    def free(self) -> None:
-        """``fmi2FreeInstance`` (idempotent)."""
-        if self._c is not None:
-            self._f["fmi2FreeInstance"](self._c)
-            self._c = None
 
     # -- values -----------------------------------------------------------------------
     def real_values(self, names: Sequence[str], buffer: ctypes.Array | None = None,
@@ -335,31 +318,6 @@ class FMU2Instance(FMUInstanceBase):
             self.check(status, "fmi2DoStep")
 
     # -- Model Exchange -----------------------------------------------------------------
-    def set_time(self, t: float) -> None:
-        """``fmi2SetTime``."""
-        self._time.value = t
-        status = self._setTime(self._c, self._time)
-        if status:
-            self.check(status, "fmi2SetTime")
-
-    def set_continuous_states(self, x: ctypes.Array | c_void_p) -> None:
-        """``fmi2SetContinuousStates`` from `x` (``n_states`` doubles: ctypes array or pointer)."""
-        status = self._setStates(self._c, as_pointer(x), self._n_states)
-        if status:
-            self.check(status, "fmi2SetContinuousStates")
-
-    def get_derivatives(self, dx: ctypes.Array | c_void_p) -> None:
-        """``fmi2GetDerivatives`` into `dx` (``n_states`` doubles: a ctypes array or pointer)."""
-        status = self._getDerivatives(self._c, as_pointer(dx), self._n_states)
-        if status:
-            self.check(status, "fmi2GetDerivatives")
-
-    def get_continuous_states(self) -> np.ndarray:
-        """``fmi2GetContinuousStates`` as a new array (for set-up)."""
-        x = (c_double * max(self.n_states, 1))()
-        self._call("fmi2GetContinuousStates", x, self.n_states)
-        return np.array(x[: self.n_states])
-
     def completed_integrator_step(self) -> tuple[bool, bool]:
         """``fmi2CompletedIntegratorStep``: ``(enterEventMode, terminateSimulation)``."""
         status = self._completed(self._c, self._true, *self._flag_ptrs)
@@ -367,37 +325,13 @@ class FMU2Instance(FMUInstanceBase):
             self.check(status, "fmi2CompletedIntegratorStep")
         return bool(self._flags[0]), bool(self._flags[1])
 
-    def enter_event_mode(self) -> None:
-        """``fmi2EnterEventMode``."""
-        self._call("fmi2EnterEventMode")
-
     def new_discrete_states(self) -> EventInfo:
         """``fmi2NewDiscreteStates``."""
         info = EventInfo()
         self._call("fmi2NewDiscreteStates", ctypes.byref(info))
         return info
 
-    def enter_continuous_time_mode(self) -> None:
-        """``fmi2EnterContinuousTimeMode``."""
-        self._call("fmi2EnterContinuousTimeMode")
-
     # -- optional capabilities ------------------------------------------------------------
-    def get_fmu_state(self) -> c_void_p:
-        """``fmi2GetFMUstate``: a handle to free with :meth:`free_fmu_state`."""
-        state = c_void_p()
-        self.check(self._optional("fmi2GetFMUstate")(self._c, ctypes.byref(state)),
-                   "fmi2GetFMUstate")
-        return state
-
-    def set_fmu_state(self, state: c_void_p) -> None:
-        """``fmi2SetFMUstate``."""
-        self.check(self._optional("fmi2SetFMUstate")(self._c, state), "fmi2SetFMUstate")
-
-    def free_fmu_state(self, state: c_void_p) -> None:
-        """``fmi2FreeFMUstate``."""
-        self.check(self._optional("fmi2FreeFMUstate")(self._c, ctypes.byref(state)),
-                   "fmi2FreeFMUstate")
-
     def directional_derivative(self, unknowns: RealValues, knowns: RealValues,
                                seed: ctypes.Array, result: ctypes.Array) -> None:
         """``fmi2GetDirectionalDerivative``: ``result = (d unknowns / d knowns) seed``.

@@ -57,7 +57,6 @@ from ctypes import (
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
 
 from fmi_pd.cosim.fmi2 import FMIError, LogRecord
 from fmi_pd.cosim.fmi_common import FMUBinaryBase, FMUInstanceBase, ValuesBuffer, as_pointer
@@ -228,6 +227,16 @@ class FMU3Instance(FMUInstanceBase):
     """
 
     error_type = FMI3Error
+    c_names = {
+        "free": "fmi3FreeInstance", "exit_initialization": "fmi3ExitInitializationMode",
+        "terminate": "fmi3Terminate", "reset": "fmi3Reset", "set_time": "fmi3SetTime",
+        "set_states": "fmi3SetContinuousStates", "get_states": "fmi3GetContinuousStates",
+        "get_derivatives": "fmi3GetContinuousStateDerivatives",
+        "enter_event_mode": "fmi3EnterEventMode",
+        "enter_continuous_time_mode": "fmi3EnterContinuousTimeMode",
+        "get_fmu_state": "fmi3GetFMUState", "set_fmu_state": "fmi3SetFMUState",
+        "free_fmu_state": "fmi3FreeFMUState",
+    }
 
     def __init__(self, binary: FMU3Binary, kind: str, name: str, logging_on: bool) -> None:
         super().__init__(binary, kind, name)
@@ -252,17 +261,11 @@ class FMU3Instance(FMUInstanceBase):
         if not c:
             raise FMI3Error(function, name, _ERROR, self._problem())
         self._c = c_void_p(c)
-        # Prepared for the per-step calls: functions without argument conversion, and their
-        # arguments as ctypes objects of exactly the C types (see fmi2.FMU2Instance).
+        # Prepared for the per-step calls of this version (the base prepares the others).
         self._doStep = self._step_f.get("fmi3DoStep")
-        self._setTime = self._step_f.get("fmi3SetTime")
-        self._setStates = self._step_f.get("fmi3SetContinuousStates")
-        self._getDerivatives = self._step_f.get("fmi3GetContinuousStateDerivatives")
         self._completed = self._step_f.get("fmi3CompletedIntegratorStep")
         self._directional = self._step_f.get("fmi3GetDirectionalDerivative")
-        self._time, self._step = c_double(), c_double()
         self._true = c_bool(True)
-        self._n_states = c_size_t(self.n_states)
         self._flags = (c_bool * 3)()  # enterEventMode / eventHandlingNeeded, terminate, early
         self._last_time = c_double()
         self._flag_ptrs = tuple(ctypes.byref(self._flags, i * ctypes.sizeof(c_bool))
@@ -281,24 +284,6 @@ class FMU3Instance(FMUInstanceBase):
         start_time, stop_time, tolerance = self._experiment
         self._call("fmi3EnterInitializationMode", tolerance is not None, tolerance or 0.0,
                    start_time, stop_time is not None, stop_time or 0.0)
-
-    def exit_initialization_mode(self) -> None:
-        """``fmi3ExitInitializationMode`` (CS: step mode; ME: event mode)."""
-        self._call("fmi3ExitInitializationMode")
-
-    def terminate(self) -> None:
-        """``fmi3Terminate``."""
-        self._call("fmi3Terminate")
-
-    def reset(self) -> None:
-        """``fmi3Reset``."""
-        self._call("fmi3Reset")
-
-    def free(self) -> None:
-        """``fmi3FreeInstance`` (idempotent)."""
-        if self._c is not None:
-            self._f["fmi3FreeInstance"](self._c)
-            self._c = None
 
     # -- values -----------------------------------------------------------------------
     def real_values(self, names: Sequence[str], buffer: ctypes.Array | None = None,
@@ -327,41 +312,12 @@ class FMU3Instance(FMUInstanceBase):
                             f"the FMU {what}" + (f" ({problem})" if problem else ""))
 
     # -- Model Exchange -----------------------------------------------------------------
-    def set_time(self, t: float) -> None:
-        """``fmi3SetTime``."""
-        self._time.value = t
-        status = self._setTime(self._c, self._time)
-        if status:
-            self.check(status, "fmi3SetTime")
-
-    def set_continuous_states(self, x: ctypes.Array | c_void_p) -> None:
-        """``fmi3SetContinuousStates`` from `x` (``n_states`` doubles: ctypes array or pointer)."""
-        status = self._setStates(self._c, as_pointer(x), self._n_states)
-        if status:
-            self.check(status, "fmi3SetContinuousStates")
-
-    def get_derivatives(self, dx: ctypes.Array | c_void_p) -> None:
-        """``fmi3GetContinuousStateDerivatives`` into `dx` (``n_states`` doubles)."""
-        status = self._getDerivatives(self._c, as_pointer(dx), self._n_states)
-        if status:
-            self.check(status, "fmi3GetContinuousStateDerivatives")
-
-    def get_continuous_states(self) -> np.ndarray:
-        """``fmi3GetContinuousStates`` as a new array (for set-up)."""
-        x = (c_double * max(self.n_states, 1))()
-        self._call("fmi3GetContinuousStates", x, self.n_states)
-        return np.array(x[: self.n_states])
-
     def completed_integrator_step(self) -> tuple[bool, bool]:
         """``fmi3CompletedIntegratorStep``: ``(enterEventMode, terminateSimulation)``."""
         status = self._completed(self._c, self._true, *self._flag_ptrs[:2])
         if status:
             self.check(status, "fmi3CompletedIntegratorStep")
         return bool(self._flags[0]), bool(self._flags[1])
-
-    def enter_event_mode(self) -> None:
-        """``fmi3EnterEventMode``."""
-        self._call("fmi3EnterEventMode")
 
     def new_discrete_states(self) -> EventInfo:
         """``fmi3UpdateDiscreteStates``, into an :class:`EventInfo`."""
@@ -371,27 +327,7 @@ class FMU3Instance(FMUInstanceBase):
                      for field, _ in EventInfo._fields_))
         return info
 
-    def enter_continuous_time_mode(self) -> None:
-        """``fmi3EnterContinuousTimeMode``."""
-        self._call("fmi3EnterContinuousTimeMode")
-
     # -- optional capabilities ------------------------------------------------------------
-    def get_fmu_state(self) -> c_void_p:
-        """``fmi3GetFMUState``: a handle to free with :meth:`free_fmu_state`."""
-        state = c_void_p()
-        self.check(self._optional("fmi3GetFMUState")(self._c, ctypes.byref(state)),
-                   "fmi3GetFMUState")
-        return state
-
-    def set_fmu_state(self, state: c_void_p) -> None:
-        """``fmi3SetFMUState``."""
-        self.check(self._optional("fmi3SetFMUState")(self._c, state), "fmi3SetFMUState")
-
-    def free_fmu_state(self, state: c_void_p) -> None:
-        """``fmi3FreeFMUState``."""
-        self.check(self._optional("fmi3FreeFMUState")(self._c, ctypes.byref(state)),
-                   "fmi3FreeFMUState")
-
     def directional_derivative(self, unknowns: Float64Values, knowns: Float64Values,
                                seed: ctypes.Array, result: ctypes.Array) -> None:
         """``fmi3GetDirectionalDerivative``: ``result = (d unknowns / d knowns) seed``.

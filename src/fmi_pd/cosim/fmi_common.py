@@ -310,9 +310,12 @@ class FMUBinaryBase:
 # ---------------------------------------------------------------- the instance --
 
 class FMUInstanceBase:
-    """What an instance of either version shares: its log, status checks, optional calls.
+    """What an instance of either version shares: its log, status checks, and the calls whose
+    C signatures are the same in FMI 2.0 and 3.0 (only their names differ, :attr:`c_names`).
 
-    Subclasses set :attr:`error_type`, make the C instance (``self._c``) and define the calls.
+    Subclasses set :attr:`error_type` and :attr:`c_names`, make the C instance (``self._c``)
+    and define the calls whose signatures differ (instantiation, initialization, ``do_step``,
+    event handling, directional derivatives, value access).
 
     Parameters
     ----------
@@ -332,6 +335,11 @@ class FMUInstanceBase:
 
     #: Raised by :meth:`check`, with ``(function, instance, status, message)``.
     error_type: ClassVar[type[Exception]]
+    #: The C names of the calls defined here, by role: ``free``, ``exit_initialization``,
+    #: ``terminate``, ``reset``, ``set_time``, ``set_states``, ``get_states``,
+    #: ``get_derivatives``, ``enter_event_mode``, ``enter_continuous_time_mode``,
+    #: ``get_fmu_state``, ``set_fmu_state``, ``free_fmu_state``.
+    c_names: ClassVar[dict[str, str]]
 
     def __init__(self, binary: FMUBinaryBase, kind: str, name: str) -> None:
         self.binary, self.kind, self.name = binary, kind, name
@@ -345,6 +353,15 @@ class FMUInstanceBase:
         self.n_event_indicators = int(md.numberOfEventIndicators or 0)
         self.state_names = [d.variable.derivative.name if d.variable.derivative is not None
                             else d.variable.name for d in md.derivatives]
+        # Prepared for the per-step calls: functions without argument conversion, and their
+        # arguments as ctypes objects of exactly the C types (the time and step are set in
+        # place; t_n itself is computed by the caller).
+        names = self.c_names
+        self._setTime = self._step_f.get(names["set_time"])
+        self._setStates = self._step_f.get(names["set_states"])
+        self._getDerivatives = self._step_f.get(names["get_derivatives"])
+        self._time, self._step = c_double(), c_double()
+        self._n_states = c_size_t(self.n_states)
 
     # -- status -----------------------------------------------------------------------
     def _keep(self, record: Any) -> None:
@@ -383,9 +400,76 @@ class FMUInstanceBase:
         """Whether the instance has not been freed."""
         return self._c is not None
 
+    # -- life cycle -------------------------------------------------------------------
     def free(self) -> None:
-        """Free the C instance (idempotent)."""
-        raise NotImplementedError
+        """``fmi*FreeInstance`` (idempotent)."""
+        if self._c is not None:
+            self._f[self.c_names["free"]](self._c)
+            self._c = None
+
+    def exit_initialization_mode(self) -> None:
+        """``fmi*ExitInitializationMode`` (CS: step mode; ME: event mode in FMI 3.0)."""
+        self._call(self.c_names["exit_initialization"])
+
+    def terminate(self) -> None:
+        """``fmi*Terminate``."""
+        self._call(self.c_names["terminate"])
+
+    def reset(self) -> None:
+        """``fmi*Reset``."""
+        self._call(self.c_names["reset"])
+
+    # -- Model Exchange -----------------------------------------------------------------
+    def set_time(self, t: float) -> None:
+        """``fmi*SetTime``."""
+        self._time.value = t
+        status = self._setTime(self._c, self._time)
+        if status:
+            self.check(status, self.c_names["set_time"])
+
+    def set_continuous_states(self, x: ctypes.Array | c_void_p) -> None:
+        """``fmi*SetContinuousStates`` from `x` (``n_states`` doubles: ctypes array or pointer)."""
+        status = self._setStates(self._c, as_pointer(x), self._n_states)
+        if status:
+            self.check(status, self.c_names["set_states"])
+
+    def get_derivatives(self, dx: ctypes.Array | c_void_p) -> None:
+        """The derivatives of the continuous states into `dx` (``n_states`` doubles)."""
+        status = self._getDerivatives(self._c, as_pointer(dx), self._n_states)
+        if status:
+            self.check(status, self.c_names["get_derivatives"])
+
+    def get_continuous_states(self) -> np.ndarray:
+        """``fmi*GetContinuousStates`` as a new array (for set-up)."""
+        x = (c_double * max(self.n_states, 1))()
+        self._call(self.c_names["get_states"], x, self.n_states)
+        return np.array(x[: self.n_states])
+
+    def enter_event_mode(self) -> None:
+        """``fmi*EnterEventMode``."""
+        self._call(self.c_names["enter_event_mode"])
+
+    def enter_continuous_time_mode(self) -> None:
+        """``fmi*EnterContinuousTimeMode``."""
+        self._call(self.c_names["enter_continuous_time_mode"])
+
+    # -- optional capabilities ------------------------------------------------------------
+    def get_fmu_state(self) -> c_void_p:
+        """``fmi*GetFMUState``: a handle to free with :meth:`free_fmu_state`."""
+        name = self.c_names["get_fmu_state"]
+        state = c_void_p()
+        self.check(self._optional(name)(self._c, ctypes.byref(state)), name)
+        return state
+
+    def set_fmu_state(self, state: c_void_p) -> None:
+        """``fmi*SetFMUState``."""
+        name = self.c_names["set_fmu_state"]
+        self.check(self._optional(name)(self._c, state), name)
+
+    def free_fmu_state(self, state: c_void_p) -> None:
+        """``fmi*FreeFMUState``."""
+        name = self.c_names["free_fmu_state"]
+        self.check(self._optional(name)(self._c, ctypes.byref(state)), name)
 
     # -- values -----------------------------------------------------------------------
     def real_values(self, names: Sequence[str], buffer: ctypes.Array | None = None,
