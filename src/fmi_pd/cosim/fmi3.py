@@ -57,7 +57,6 @@ from ctypes import (
 from pathlib import Path
 from typing import Sequence
 
-
 from fmi_pd.cosim.fmi2 import FMIError, LogRecord
 from fmi_pd.cosim.fmi_common import FMUBinaryBase, FMUInstanceBase, ValuesBuffer, as_pointer
 from fmi_pd.fmufile import FmuArchive
