@@ -599,7 +599,7 @@ class _FMURunner:
         if self.k is None and not self.feeds_through and self.jacobian is None:
             self.evaluate = self._evaluate_plain
         if self.k is None:
-            self.set_inputs = self._set_inputs_every_step
+            self.set_inputs = self._set_inputs
             self.advance = self._advance_every_step
         if states is not None:
             offset = _DOUBLE * states[0]
@@ -661,8 +661,9 @@ class _FMURunner:
     def _evaluate_plain(self, n: int, t: float) -> None:
         self.get_outputs()
 
-    def _set_inputs(self) -> None:
-        """``fmi2SetReal`` of the connected inputs, when one of them changed."""
+    def _set_inputs(self, n: int = 0) -> None:
+        """``fmi2SetReal`` of the connected inputs, when one of them changed (`n` unused: the
+        signature of :meth:`set_inputs`)."""
         values, current, changed = self.run.values, self.inputs.values, False
         for j, slot in self.pairs:
             value = values[slot]
@@ -687,9 +688,6 @@ class _FMURunner:
         """CS, at its sample hits: ``fmi2DoStep(t_n, T)``."""
         if self.k is None or n % self.k == 0:
             self.instance.do_step(t, self.step)
-
-    def _set_inputs_every_step(self, n: int) -> None:
-        self._set_inputs()
 
     def _advance_every_step(self, n: int, t: float) -> None:
         self.instance.do_step(t, self.step)
