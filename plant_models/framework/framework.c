@@ -1,84 +1,62 @@
 /*
- * One FMI 2.0 implementation (Model Exchange and Co-Simulation) for every fmi-pd plant.
+ * The FMI 2.0 API (Model Exchange and Co-Simulation) of every fmi-pd plant.
  *
  * A model supplies only its variable tables (generated from model.toml) and
- * model_equations(); this file does the FMI calls: the call sequence of the standard's
- * state machines (a call in the wrong state returns fmi2Error and logs why), value-reference
- * checks, NaN/Inf checks naming the variable, fixed-step RK4 sub-stepping for doStep, FMU
- * states and their serialization, and directional derivatives by central differences.
+ * model_equations(); the FMI logic both versions share is in model_support.c: the call
+ * sequence of the standard's state machines (a call in the wrong state returns fmi2Error and
+ * logs why), value-reference checks, NaN/Inf checks naming the variable, fixed-step RK4
+ * sub-stepping for doStep, FMU states and their serialization, and directional derivatives by
+ * central differences. This file is the FMI 2.0 surface over it: the types, names and
+ * statuses of FMI 2.0, its modes, its logger and memory callbacks, and the functions only
+ * FMI 2.0 has.
  */
-#include <math.h>
-#include <stdarg.h>
-#include <stdio.h>
-#include <string.h>
-
 #include "fmi2_api.h"
 #include "fmi_pd_model.h"
 #include "model_support.h"
 
-/* States of the FMI 2.0 state machines (sections 3.2.3 and 4.2.4), as bits. */
-typedef enum {
-    StartAndEnd = 1 << 0,
-    Instantiated = 1 << 1,
+/* The modes of the FMI 2.0 state machines (sections 3.2.3 and 4.2.4), in the bits between
+   the states both versions have (model_support.h). */
+enum {
     InitializationMode = 1 << 2,
     EventMode = 1 << 3,
     ContinuousTimeMode = 1 << 4,
     StepComplete = 1 << 5,
-    StepFailed = 1 << 6,
-    Terminated = 1 << 7,
-    ErrorState = 1 << 8,
-    FatalState = 1 << 9
-} ModelState;
+    StepFailed = 1 << 6
+};
 
 #define ANY_BUT_FATAL                                                                        \
     (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepComplete |       \
      StepFailed | Terminated | ErrorState)
 #define INITIALIZED (InitializationMode | EventMode | ContinuousTimeMode | StepComplete)
 #define READABLE (INITIALIZED | StepFailed | Terminated | ErrorState)
-
-typedef enum { LOG_CALLS, LOG_WARNING, LOG_ERROR, N_LOG_CATEGORIES } LogCategory;
-static const char *const log_category_names[N_LOG_CATEGORIES] = {
-    "logCalls", "logStatusWarning", "logStatusError"};
-
-/* Everything an FMU state must capture (fmi2GetFMUstate). */
-typedef struct {
-    Variables v;
-    double time;
-    ModelState state;
-    int dirty; /* derivatives and outputs must be recomputed */
-} Snapshot;
+#define SET_STATES (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepComplete)
 
 typedef struct {
-    char instance_name[128];
-    fmi2Type type;
+    Instance shared; /* first: an fmi2Component is also an Instance */
     fmi2CallbackLogger logger;
     fmi2CallbackAllocateMemory allocate_memory;
     fmi2CallbackFreeMemory free_memory;
     fmi2ComponentEnvironment environment;
-    int log_on[N_LOG_CATEGORIES];
-    Snapshot s;
-    double last_successful_time;
-} Instance;
+} Fmi2Instance;
 
-#define SERIAL_MAGIC 0x46504d44u /* "FPMD" */
-typedef struct {
-    unsigned magic;
-    unsigned size;
-    char guid[64];
-} SerialHeader;
+/* The FMI 2.0 status of a result of the shared logic. */
+static fmi2Status fmi2_status(Status status) { return status == OK ? fmi2OK : fmi2Error; }
 
-/* ---------------------------------------------------------------- logging and checks -- */
+#define REQUIRE(c, function, states, interfaces)                                             \
+    Instance *m = (Instance *)(c);                                                           \
+    if (!allowed(m, (function), (states), (interfaces))) return fmi2Error
 
-static void log_message(Instance *m, fmi2Status status, LogCategory category,
-                        const char *format, ...)
+#define REQUIRE_POINTER(p, function, what)                                                   \
+    if ((p) == NULL) return fmi2_status(null_argument(m, (function), (what)))
+
+/* ------------------------------------------------- what the shared logic needs -- */
+
+static void log_fmi2(const Instance *m, Status status, LogCategory category, const char *message)
 {
-    char message[1024], escaped[2 * sizeof message];
+    const Fmi2Instance *instance = (const Fmi2Instance *)m;
+    char escaped[2 * MESSAGE_SIZE];
     size_t i, j = 0;
-    va_list args;
-    if (!m->log_on[category] || m->logger == NULL) return;
-    va_start(args, format);
-    vsnprintf(message, sizeof message, format, args);
-    va_end(args);
+    if (instance->logger == NULL) return;
     /* The logger's message is a printf format for the importer; many importers (fmpy among
        them) take it as the final text. Escaping '%' makes both readings print the same. */
     for (i = 0; message[i] != '\0'; i++) {
@@ -86,91 +64,35 @@ static void log_message(Instance *m, fmi2Status status, LogCategory category,
         escaped[j++] = message[i];
     }
     escaped[j] = '\0';
-    m->logger(m->environment, m->instance_name, status, log_category_names[category], escaped);
+    instance->logger(instance->environment, m->instance_name, fmi2_status(status),
+                     log_category_names[category], escaped);
 }
 
-#define LOG_CALL(m, name) log_message((m), fmi2OK, LOG_CALLS, "%s", (name))
-
-static fmi2Status error(Instance *m, const char *format, ...)
+static void *allocate_fmi2(const Instance *m, size_t size)
 {
-    char message[1024];
-    va_list args;
-    va_start(args, format);
-    vsnprintf(message, sizeof message, format, args);
-    va_end(args);
-    log_message(m, fmi2Error, LOG_ERROR, "%s", message);
-    return fmi2Error;
+    return ((const Fmi2Instance *)m)->allocate_memory(1, size);
 }
 
-static const char *state_name(ModelState state)
+static void release_fmi2(const Instance *m, void *memory)
 {
-    switch (state) {
-    case StartAndEnd: return "start/end";
-    case Instantiated: return "instantiated";
-    case InitializationMode: return "initialization mode";
-    case EventMode: return "event mode";
-    case ContinuousTimeMode: return "continuous-time mode";
-    case StepComplete: return "step complete";
-    case StepFailed: return "step failed";
-    case Terminated: return "terminated";
-    case ErrorState: return "error";
-    case FatalState: return "fatal";
-    }
-    return "unknown";
+    ((const Fmi2Instance *)m)->free_memory(memory);
 }
 
-/* Return 0 when `function` may be called in the instance's state, otherwise log why. */
-static int allowed(Instance *m, const char *function, int states)
-{
-    if (m == NULL) return 0;
-    LOG_CALL(m, function);
-    if (m->s.state & states) return 1;
-    error(m, "%s must not be called in state '%s'", function, state_name(m->s.state));
-    return 0;
-}
-
-#define REQUIRE(c, function, states)                                                         \
-    Instance *m = (Instance *)(c);                                                           \
-    if (!allowed(m, (function), (states))) return fmi2Error
-
-#define REQUIRE_POINTER(p, function, what)                                                   \
-    if ((p) == NULL) return error(m, "%s: %s is NULL", (function), (what))
-
-
-/* ------------------------------------------------------------------ the equations -- */
-
-/* Evaluate the equations at the instance's time; a NaN or Inf is an error naming the variable. */
-static fmi2Status non_finite(Instance *m, const char *function, Variables *v, int vr,
-                             double time)
-{
-    double x = *variable_value(v, (unsigned)vr);
-    return error(m, "%s: %s '%s' is %s at t = %.17g", function,
-                 variable_kind_name(model_variables[vr].kind), model_variables[vr].name,
-                 isnan(x) ? "NaN" : "infinite", time);
-}
-
-static fmi2Status evaluate_at(Instance *m, Variables *v, double time, const char *function)
-{
-    int bad = evaluate_equations(v, time);
-    return bad < 0 ? fmi2OK : non_finite(m, function, v, bad, time);
-}
-
-static fmi2Status update(Instance *m, const char *function)
-{
-    fmi2Status status;
-    if (!m->s.dirty) return fmi2OK;
-    status = evaluate_at(m, &m->s.v, m->s.time, function);
-    if (status == fmi2OK) m->s.dirty = 0;
-    return status;
-}
-
-/* One RK4 step of size dt (model_support.c); a NaN or Inf names the variable. */
-static fmi2Status integrate(Instance *m, double t, double dt, const char *function)
-{
-    double failed_at = t;
-    int bad = rk4_step(&m->s.v, t, dt, &failed_at);
-    return bad < 0 ? fmi2OK : non_finite(m, function, &m->s.v, bad, failed_at);
-}
+const FmiVersion fmi_version = {
+    .prefix = "fmi2",
+    .state_argument = "FMUstate",
+    .n_states_argument = "nx",
+    .n_indicators_argument = "ni",
+    .seed_argument = "dvKnown",
+    .has_time_variable = 0,
+    .serial_magic = 0x46504d44u, /* "FPMD" */
+    .before_initialization = Instantiated | InitializationMode,
+    .state_names = {"start/end", "instantiated", "initialization mode", "event mode",
+                    "continuous-time mode", "step complete", "step failed", "terminated",
+                    "error", "fatal"},
+    .log = log_fmi2,
+    .allocate = allocate_fmi2,
+    .release = release_fmi2};
 
 /* ------------------------------------------------------------- common functions -- */
 
@@ -181,36 +103,9 @@ const char *fmi2GetVersion(void) { return "2.0"; }
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[])
 {
-    size_t i;
-    int j;
-    REQUIRE(c, "fmi2SetDebugLogging", ANY_BUT_FATAL);
-    if (nCategories == 0) {
-        for (j = 0; j < N_LOG_CATEGORIES; j++) m->log_on[j] = loggingOn;
-        return fmi2OK;
-    }
-    REQUIRE_POINTER(categories, "fmi2SetDebugLogging", "categories");
-    for (i = 0; i < nCategories; i++) {
-        int found = 0;
-        for (j = 0; j < N_LOG_CATEGORIES; j++) {
-            if (categories[i] != NULL && strcmp(categories[i], log_category_names[j]) == 0) {
-                m->log_on[j] = loggingOn;
-                found = 1;
-            }
-        }
-        if (!found)
-            return error(m, "fmi2SetDebugLogging: unknown log category '%s'",
-                         categories[i] ? categories[i] : "(null)");
-    }
-    return fmi2OK;
-}
-
-static void reset_instance(Instance *m)
-{
-    m->s.v = model_start;
-    m->s.time = 0.0;
-    m->s.state = Instantiated;
-    m->s.dirty = 1;
-    m->last_successful_time = 0.0;
+    REQUIRE(c, "fmi2SetDebugLogging", ANY_BUT_FATAL, ANY_INTERFACE);
+    return fmi2_status(
+        set_debug_logging(m, "fmi2SetDebugLogging", loggingOn, nCategories, categories));
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
@@ -218,315 +113,168 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
                               fmi2Boolean loggingOn)
 {
+    Fmi2Instance *instance;
     Instance *m;
     (void)fmuResourceLocation;
     (void)visible;
     if (functions == NULL || functions->allocateMemory == NULL || functions->freeMemory == NULL)
         return NULL; /* without callbacks there is no way to allocate or to say why */
-    m = (Instance *)functions->allocateMemory(1, sizeof(Instance));
-    if (m == NULL) return NULL;
-    snprintf(m->instance_name, sizeof m->instance_name, "%s",
-             instanceName ? instanceName : MODEL_IDENTIFIER);
-    m->type = fmuType;
-    m->logger = functions->logger;
-    m->allocate_memory = functions->allocateMemory;
-    m->free_memory = functions->freeMemory;
-    m->environment = functions->componentEnvironment;
-    m->log_on[LOG_CALLS] = loggingOn;
-    m->log_on[LOG_WARNING] = 1;
-    m->log_on[LOG_ERROR] = 1;
-    reset_instance(m);
+    instance = (Fmi2Instance *)functions->allocateMemory(1, sizeof(Fmi2Instance));
+    if (instance == NULL) return NULL;
+    instance->logger = functions->logger;
+    instance->allocate_memory = functions->allocateMemory;
+    instance->free_memory = functions->freeMemory;
+    instance->environment = functions->componentEnvironment;
+    m = &instance->shared;
+    init_instance(m, instanceName, fmuType == fmi2ModelExchange ? MODEL_EXCHANGE : CO_SIMULATION,
+                  loggingOn);
     if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation) {
         error(m, "fmi2Instantiate: unknown fmuType %d", (int)fmuType);
-        m->free_memory(m);
+        instance->free_memory(instance);
         return NULL;
     }
-    if (fmuGUID == NULL || strcmp(fmuGUID, MODEL_GUID) != 0) {
-        error(m, "fmi2Instantiate: GUID '%s' does not match this binary's '%s'",
-              fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
-        m->free_memory(m);
+    if (instantiated(m, "fmi2Instantiate", "GUID", fmuGUID) != OK) {
+        instance->free_memory(instance);
         return NULL;
     }
-    LOG_CALL(m, "fmi2Instantiate");
-    return m;
+    return instance;
 }
 
 void fmi2FreeInstance(fmi2Component c)
 {
-    Instance *m = (Instance *)c;
-    if (m == NULL) return;
-    LOG_CALL(m, "fmi2FreeInstance");
-    m->free_memory(m);
+    Fmi2Instance *instance = (Fmi2Instance *)c;
+    if (instance == NULL) return;
+    log_call(&instance->shared, "fmi2FreeInstance");
+    instance->free_memory(instance);
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Real tolerance, fmi2Real startTime,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
-    REQUIRE(c, "fmi2SetupExperiment", Instantiated);
+    REQUIRE(c, "fmi2SetupExperiment", Instantiated, ANY_INTERFACE);
     (void)toleranceDefined;
     (void)tolerance;
-    if (!isfinite(startTime)) return error(m, "fmi2SetupExperiment: startTime is not finite");
-    if (stopTimeDefined && !(stopTime >= startTime))
-        return error(m, "fmi2SetupExperiment: stopTime %g is before startTime %g", stopTime,
-                     startTime);
-    m->s.time = startTime;
-    m->last_successful_time = startTime;
-    m->s.dirty = 1;
-    return fmi2OK;
+    return fmi2_status(
+        set_start_time(m, "fmi2SetupExperiment", startTime, stopTimeDefined, stopTime));
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
-    REQUIRE(c, "fmi2EnterInitializationMode", Instantiated);
+    REQUIRE(c, "fmi2EnterInitializationMode", Instantiated, ANY_INTERFACE);
     m->s.state = InitializationMode;
     return fmi2OK;
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
-    fmi2Status status;
-    REQUIRE(c, "fmi2ExitInitializationMode", InitializationMode);
-    if (m->type == fmi2CoSimulation && !(m->s.v.solver_step > 0.0))
-        return error(m, "fmi2ExitInitializationMode: parameter 'solver_step' must be > 0, is %g",
-                     m->s.v.solver_step);
-    m->s.dirty = 1;
-    status = update(m, "fmi2ExitInitializationMode");
-    if (status != fmi2OK) return status;
-    m->s.state = m->type == fmi2ModelExchange ? EventMode : StepComplete;
+    REQUIRE(c, "fmi2ExitInitializationMode", InitializationMode, ANY_INTERFACE);
+    if (exit_initialization(m, "fmi2ExitInitializationMode") != OK) return fmi2Error;
+    m->s.state = m->type == MODEL_EXCHANGE ? EventMode : StepComplete;
     return fmi2OK;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
-    REQUIRE(c, "fmi2Terminate", EventMode | ContinuousTimeMode | StepComplete | StepFailed);
+    REQUIRE(c, "fmi2Terminate", EventMode | ContinuousTimeMode | StepComplete | StepFailed,
+            ANY_INTERFACE);
     m->s.state = Terminated;
     return fmi2OK;
 }
 
 fmi2Status fmi2Reset(fmi2Component c)
 {
-    REQUIRE(c, "fmi2Reset", ANY_BUT_FATAL);
+    REQUIRE(c, "fmi2Reset", ANY_BUT_FATAL, ANY_INTERFACE);
     reset_instance(m);
     return fmi2OK;
 }
 
 /* --------------------------------------------------------- getting and setting -- */
 
-static fmi2Status check_vrs(Instance *m, const char *function, const fmi2ValueReference vr[],
-                            size_t nvr, const void *values)
-{
-    size_t i;
-    if (nvr == 0) return fmi2OK;
-    REQUIRE_POINTER(vr, function, "the value-reference array");
-    REQUIRE_POINTER(values, function, "the value array");
-    for (i = 0; i < nvr; i++) {
-        if (vr[i] >= N_VARIABLES)
-            return error(m, "%s: unknown value reference %u (this FMU has 0..%u)", function,
-                         vr[i], (unsigned)N_VARIABLES - 1);
-    }
-    return fmi2OK;
-}
-
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[])
 {
-    size_t i;
-    fmi2Status status;
-    REQUIRE(c, "fmi2GetReal", READABLE);
-    status = check_vrs(m, "fmi2GetReal", vr, nvr, value);
-    if (status != fmi2OK) return status;
-    if (m->s.state != ErrorState) {
-        status = update(m, "fmi2GetReal");
-        if (status != fmi2OK) return status;
-    }
-    for (i = 0; i < nvr; i++) value[i] = *variable_value(&m->s.v, vr[i]);
-    return fmi2OK;
-}
-
-/* Which variables fmi2SetReal may set in the instance's state (FMI 2.0, section 2.2.7). */
-static fmi2Status check_settable(Instance *m, unsigned vr)
-{
-    const VariableInfo *info = &model_variables[vr];
-    int before_init = m->s.state & (Instantiated | InitializationMode);
-    if (info->kind == KIND_INPUT) return fmi2OK;
-    if ((info->kind == KIND_PARAMETER || info->kind == KIND_STATE) && before_init) return fmi2OK;
-    if (info->kind == KIND_PARAMETER)
-        return error(m, "fmi2SetReal: parameter '%s' is fixed: set it before "
-                        "fmi2ExitInitializationMode",
-                     info->name);
-    if (info->kind == KIND_STATE)
-        return error(m, "fmi2SetReal: state '%s' can only be set before "
-                        "fmi2ExitInitializationMode (Model Exchange: fmi2SetContinuousStates)",
-                     info->name);
-    return error(m, "fmi2SetReal: %s '%s' (value reference %u) is computed by the FMU and "
-                    "cannot be set",
-                 variable_kind_name(info->kind), info->name, vr);
+    REQUIRE(c, "fmi2GetReal", READABLE, ANY_INTERFACE);
+    return fmi2_status(get_reals(m, "fmi2GetReal", vr, nvr, value, nvr));
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[])
 {
-    size_t i;
-    fmi2Status status;
-    REQUIRE(c, "fmi2SetReal",
-            Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepComplete);
-    status = check_vrs(m, "fmi2SetReal", vr, nvr, value);
-    if (status != fmi2OK) return status;
-    for (i = 0; i < nvr; i++) {
-        status = check_settable(m, vr[i]);
-        if (status != fmi2OK) return status;
-        if (!isfinite(value[i]))
-            return error(m, "fmi2SetReal: value of %s '%s' is %s",
-                         variable_kind_name(model_variables[vr[i]].kind), model_variables[vr[i]].name,
-                         isnan(value[i]) ? "NaN" : "infinite");
-    }
-    for (i = 0; i < nvr; i++) *variable_value(&m->s.v, vr[i]) = value[i];
-    if (nvr > 0) m->s.dirty = 1;
-    return fmi2OK;
+    REQUIRE(c, "fmi2SetReal", SET_STATES, ANY_INTERFACE);
+    return fmi2_status(set_reals(m, "fmi2SetReal", vr, nvr, value, nvr));
 }
 
 /* The plants have only Real variables: any other value reference is unknown. */
 static fmi2Status no_variables_of_type(fmi2Component c, const char *function,
                                        const fmi2ValueReference vr[], size_t nvr, int states)
 {
-    REQUIRE(c, function, states);
+    REQUIRE(c, function, states, ANY_INTERFACE);
     if (nvr == 0) return fmi2OK;
     REQUIRE_POINTER(vr, function, "the value-reference array");
-    return error(m, "%s: unknown value reference %u (this FMU has only Real variables)",
-                 function, vr[0]);
+    return fmi2_status(error(m, "%s: unknown value reference %u (this FMU has only Real "
+                                "variables)",
+                             function, vr[0]));
 }
 
-#define SET_STATES (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepComplete)
+#define GET_SET_NONE(Type)                                                                   \
+    fmi2Status fmi2Get##Type(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,     \
+                             fmi2##Type value[])                                             \
+    {                                                                                        \
+        (void)value;                                                                         \
+        return no_variables_of_type(c, "fmi2Get" #Type, vr, nvr, READABLE);                  \
+    }                                                                                        \
+    fmi2Status fmi2Set##Type(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,     \
+                             const fmi2##Type value[])                                       \
+    {                                                                                        \
+        (void)value;                                                                         \
+        return no_variables_of_type(c, "fmi2Set" #Type, vr, nvr, SET_STATES);                \
+    }
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[])
-{
-    (void)value;
-    return no_variables_of_type(c, "fmi2GetInteger", vr, nvr, READABLE);
-}
-
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[])
-{
-    (void)value;
-    return no_variables_of_type(c, "fmi2GetBoolean", vr, nvr, READABLE);
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         fmi2String value[])
-{
-    (void)value;
-    return no_variables_of_type(c, "fmi2GetString", vr, nvr, READABLE);
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[])
-{
-    (void)value;
-    return no_variables_of_type(c, "fmi2SetInteger", vr, nvr, SET_STATES);
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[])
-{
-    (void)value;
-    return no_variables_of_type(c, "fmi2SetBoolean", vr, nvr, SET_STATES);
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         const fmi2String value[])
-{
-    (void)value;
-    return no_variables_of_type(c, "fmi2SetString", vr, nvr, SET_STATES);
-}
+GET_SET_NONE(Integer)
+GET_SET_NONE(Boolean)
+GET_SET_NONE(String)
 
 /* ----------------------------------------------------------------- FMU states -- */
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
-    Snapshot *snapshot;
-    REQUIRE(c, "fmi2GetFMUstate", ANY_BUT_FATAL);
-    REQUIRE_POINTER(FMUstate, "fmi2GetFMUstate", "FMUstate");
-    snapshot = (Snapshot *)*FMUstate;
-    if (snapshot == NULL) {
-        snapshot = (Snapshot *)m->allocate_memory(1, sizeof(Snapshot));
-        if (snapshot == NULL) return error(m, "fmi2GetFMUstate: out of memory");
-    }
-    *snapshot = m->s;
-    *FMUstate = snapshot;
-    return fmi2OK;
+    REQUIRE(c, "fmi2GetFMUstate", ANY_BUT_FATAL, ANY_INTERFACE);
+    return fmi2_status(get_fmu_state(m, "fmi2GetFMUstate", FMUstate));
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 {
-    REQUIRE(c, "fmi2SetFMUstate", ANY_BUT_FATAL);
-    REQUIRE_POINTER(FMUstate, "fmi2SetFMUstate", "FMUstate");
-    m->s = *(const Snapshot *)FMUstate;
-    m->last_successful_time = m->s.time;
-    return fmi2OK;
+    REQUIRE(c, "fmi2SetFMUstate", ANY_BUT_FATAL, ANY_INTERFACE);
+    return fmi2_status(set_fmu_state(m, "fmi2SetFMUstate", FMUstate));
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
-    REQUIRE(c, "fmi2FreeFMUstate", ANY_BUT_FATAL);
-    REQUIRE_POINTER(FMUstate, "fmi2FreeFMUstate", "FMUstate");
-    m->free_memory(*FMUstate);
-    *FMUstate = NULL;
-    return fmi2OK;
+    REQUIRE(c, "fmi2FreeFMUstate", ANY_BUT_FATAL, ANY_INTERFACE);
+    return fmi2_status(free_fmu_state(m, "fmi2FreeFMUstate", FMUstate));
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
 {
-    REQUIRE(c, "fmi2SerializedFMUstateSize", ANY_BUT_FATAL);
-    REQUIRE_POINTER(FMUstate, "fmi2SerializedFMUstateSize", "FMUstate");
-    REQUIRE_POINTER(size, "fmi2SerializedFMUstateSize", "size");
-    *size = sizeof(SerialHeader) + sizeof(Snapshot);
-    return fmi2OK;
+    REQUIRE(c, "fmi2SerializedFMUstateSize", ANY_BUT_FATAL, ANY_INTERFACE);
+    return fmi2_status(serialized_size(m, "fmi2SerializedFMUstateSize", FMUstate, size));
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
                                  fmi2Byte serializedState[], size_t size)
 {
-    SerialHeader header;
-    REQUIRE(c, "fmi2SerializeFMUstate", ANY_BUT_FATAL);
-    REQUIRE_POINTER(FMUstate, "fmi2SerializeFMUstate", "FMUstate");
-    REQUIRE_POINTER(serializedState, "fmi2SerializeFMUstate", "serializedState");
-    if (size < sizeof header + sizeof(Snapshot))
-        return error(m, "fmi2SerializeFMUstate: buffer of %lu bytes is too small (%lu needed)",
-                     (unsigned long)size, (unsigned long)(sizeof header + sizeof(Snapshot)));
-    memset(&header, 0, sizeof header);
-    header.magic = SERIAL_MAGIC;
-    header.size = (unsigned)sizeof(Snapshot);
-    snprintf(header.guid, sizeof header.guid, "%s", MODEL_GUID);
-    memcpy(serializedState, &header, sizeof header);
-    memcpy(serializedState + sizeof header, FMUstate, sizeof(Snapshot));
-    return fmi2OK;
+    REQUIRE(c, "fmi2SerializeFMUstate", ANY_BUT_FATAL, ANY_INTERFACE);
+    return fmi2_status(
+        serialize_state(m, "fmi2SerializeFMUstate", FMUstate, serializedState, size));
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
                                    size_t size, fmi2FMUstate *FMUstate)
 {
-    SerialHeader header;
-    Snapshot *snapshot;
-    REQUIRE(c, "fmi2DeSerializeFMUstate", ANY_BUT_FATAL);
-    REQUIRE_POINTER(serializedState, "fmi2DeSerializeFMUstate", "serializedState");
-    REQUIRE_POINTER(FMUstate, "fmi2DeSerializeFMUstate", "FMUstate");
-    if (size != sizeof header + sizeof(Snapshot))
-        return error(m, "fmi2DeSerializeFMUstate: %lu bytes given, a state of this FMU has %lu",
-                     (unsigned long)size, (unsigned long)(sizeof header + sizeof(Snapshot)));
-    memcpy(&header, serializedState, sizeof header);
-    if (header.magic != SERIAL_MAGIC || header.size != sizeof(Snapshot) ||
-        strncmp(header.guid, MODEL_GUID, sizeof header.guid) != 0)
-        return error(m, "fmi2DeSerializeFMUstate: the bytes are not a state of this FMU");
-    snapshot = (Snapshot *)*FMUstate;
-    if (snapshot == NULL) {
-        snapshot = (Snapshot *)m->allocate_memory(1, sizeof(Snapshot));
-        if (snapshot == NULL) return error(m, "fmi2DeSerializeFMUstate: out of memory");
-    }
-    memcpy(snapshot, serializedState + sizeof header, sizeof(Snapshot));
-    *FMUstate = snapshot;
-    return fmi2OK;
+    REQUIRE(c, "fmi2DeSerializeFMUstate", ANY_BUT_FATAL, ANY_INTERFACE);
+    return fmi2_status(
+        deserialize_state(m, "fmi2DeSerializeFMUstate", serializedState, size, FMUstate));
 }
 
 /* ---------------------------------------------------- directional derivatives -- */
@@ -537,50 +285,25 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[])
 {
-    const char *function = "fmi2GetDirectionalDerivative";
-    size_t i;
-    int bad;
-    fmi2Status status;
-    REQUIRE(c, function, INITIALIZED | StepFailed | Terminated);
-    if ((status = check_vrs(m, function, vUnknown_ref, nUnknown, dvUnknown)) != fmi2OK ||
-        (status = check_vrs(m, function, vKnown_ref, nKnown, dvKnown)) != fmi2OK)
-        return status;
-    for (i = 0; i < nKnown; i++) {
-        VariableKind kind = model_variables[vKnown_ref[i]].kind;
-        if (variable_is_computed(kind))
-            return error(m, "%s: known '%s' is a %s, not a state, input or parameter", function,
-                         model_variables[vKnown_ref[i]].name, variable_kind_name(kind));
-        if (!isfinite(dvKnown[i])) return error(m, "%s: dvKnown[%lu] is not finite", function,
-                                                (unsigned long)i);
-    }
-    bad = central_difference(&m->s.v, m->s.time, vKnown_ref, nKnown, dvKnown, vUnknown_ref,
-                             nUnknown, dvUnknown);
-    if (bad >= 0)
-        return error(m, "%s: %s '%s' is not finite near the point (t = %.17g)", function,
-                     variable_kind_name(model_variables[bad].kind), model_variables[bad].name,
-                     m->s.time);
-    return fmi2OK;
+    REQUIRE(c, "fmi2GetDirectionalDerivative", INITIALIZED | StepFailed | Terminated,
+            ANY_INTERFACE);
+    return fmi2_status(directional_derivative(m, "fmi2GetDirectionalDerivative", vUnknown_ref,
+                                              nUnknown, dvUnknown, nUnknown, vKnown_ref, nKnown,
+                                              dvKnown, nKnown));
 }
 
 /* ------------------------------------------------------------- Model Exchange -- */
 
-#define ME_ONLY(function)                                                                    \
-    if (m->type != fmi2ModelExchange)                                                        \
-        return error(m, "%s is a Model Exchange function; this instance is Co-Simulation",    \
-                     (function))
-
 fmi2Status fmi2EnterEventMode(fmi2Component c)
 {
-    REQUIRE(c, "fmi2EnterEventMode", EventMode | ContinuousTimeMode);
-    ME_ONLY("fmi2EnterEventMode");
+    REQUIRE(c, "fmi2EnterEventMode", EventMode | ContinuousTimeMode, MODEL_EXCHANGE);
     m->s.state = EventMode;
     return fmi2OK;
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
 {
-    REQUIRE(c, "fmi2NewDiscreteStates", EventMode);
-    ME_ONLY("fmi2NewDiscreteStates");
+    REQUIRE(c, "fmi2NewDiscreteStates", EventMode, MODEL_EXCHANGE);
     REQUIRE_POINTER(eventInfo, "fmi2NewDiscreteStates", "eventInfo");
     eventInfo->newDiscreteStatesNeeded = fmi2False; /* the plants have no events */
     eventInfo->terminateSimulation = fmi2False;
@@ -593,8 +316,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
 {
-    REQUIRE(c, "fmi2EnterContinuousTimeMode", EventMode);
-    ME_ONLY("fmi2EnterContinuousTimeMode");
+    REQUIRE(c, "fmi2EnterContinuousTimeMode", EventMode, MODEL_EXCHANGE);
     m->s.state = ContinuousTimeMode;
     return fmi2OK;
 }
@@ -603,218 +325,137 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
                                        fmi2Boolean *enterEventMode,
                                        fmi2Boolean *terminateSimulation)
 {
-    REQUIRE(c, "fmi2CompletedIntegratorStep", ContinuousTimeMode);
-    ME_ONLY("fmi2CompletedIntegratorStep");
+    REQUIRE(c, "fmi2CompletedIntegratorStep", ContinuousTimeMode, MODEL_EXCHANGE);
     (void)noSetFMUStatePriorToCurrentPoint;
     REQUIRE_POINTER(enterEventMode, "fmi2CompletedIntegratorStep", "enterEventMode");
     REQUIRE_POINTER(terminateSimulation, "fmi2CompletedIntegratorStep", "terminateSimulation");
     *enterEventMode = fmi2False;
     *terminateSimulation = fmi2False;
-    return update(m, "fmi2CompletedIntegratorStep");
+    return fmi2_status(update(m, "fmi2CompletedIntegratorStep"));
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
 {
-    REQUIRE(c, "fmi2SetTime", EventMode | ContinuousTimeMode);
-    ME_ONLY("fmi2SetTime");
-    if (!isfinite(time)) return error(m, "fmi2SetTime: time is not finite");
-    m->s.time = time;
-    m->s.dirty = 1;
-    return fmi2OK;
-}
-
-static fmi2Status check_nx(Instance *m, const char *function, const void *array, size_t nx)
-{
-    if (nx != N_STATES)
-        return error(m, "%s: nx = %lu, but this FMU has %d continuous states", function,
-                     (unsigned long)nx, N_STATES);
-    if (nx > 0 && array == NULL) return error(m, "%s: the array is NULL", function);
-    return fmi2OK;
+    REQUIRE(c, "fmi2SetTime", EventMode | ContinuousTimeMode, MODEL_EXCHANGE);
+    return fmi2_status(set_time(m, "fmi2SetTime", time));
 }
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
 {
-    size_t i;
-    fmi2Status status;
-    REQUIRE(c, "fmi2SetContinuousStates", ContinuousTimeMode | EventMode);
-    ME_ONLY("fmi2SetContinuousStates");
-    if ((status = check_nx(m, "fmi2SetContinuousStates", x, nx)) != fmi2OK) return status;
-    for (i = 0; i < nx; i++) {
-        if (!isfinite(x[i]))
-            return error(m, "fmi2SetContinuousStates: state '%s' is %s",
-                         model_variables[model_states[i]].name, isnan(x[i]) ? "NaN" : "infinite");
-    }
-    for (i = 0; i < nx; i++) *variable_value(&m->s.v, model_states[i]) = x[i];
-    m->s.dirty = 1;
-    return fmi2OK;
+    REQUIRE(c, "fmi2SetContinuousStates", ContinuousTimeMode | EventMode, MODEL_EXCHANGE);
+    return fmi2_status(set_continuous_states(m, "fmi2SetContinuousStates", x, nx));
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
 {
-    size_t i;
-    fmi2Status status;
-    REQUIRE(c, "fmi2GetDerivatives", READABLE);
-    ME_ONLY("fmi2GetDerivatives");
-    if ((status = check_nx(m, "fmi2GetDerivatives", derivatives, nx)) != fmi2OK) return status;
-    if (m->s.state != ErrorState && (status = update(m, "fmi2GetDerivatives")) != fmi2OK) {
-        m->s.state = ErrorState;
-        return status;
-    }
-    for (i = 0; i < nx; i++) derivatives[i] = *variable_value(&m->s.v, model_derivatives[i]);
-    return fmi2OK;
+    REQUIRE(c, "fmi2GetDerivatives", READABLE, MODEL_EXCHANGE);
+    return fmi2_status(get_derivatives(m, "fmi2GetDerivatives", derivatives, nx));
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
 {
-    REQUIRE(c, "fmi2GetEventIndicators", READABLE);
-    ME_ONLY("fmi2GetEventIndicators");
+    REQUIRE(c, "fmi2GetEventIndicators", READABLE, MODEL_EXCHANGE);
     (void)eventIndicators;
-    if (ni != 0)
-        return error(m, "fmi2GetEventIndicators: ni = %lu, but this FMU has no event indicators",
-                     (unsigned long)ni);
-    return fmi2OK;
+    return fmi2_status(no_event_indicators(m, "fmi2GetEventIndicators", ni));
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
 {
-    size_t i;
-    fmi2Status status;
-    REQUIRE(c, "fmi2GetContinuousStates", READABLE);
-    ME_ONLY("fmi2GetContinuousStates");
-    if ((status = check_nx(m, "fmi2GetContinuousStates", x, nx)) != fmi2OK) return status;
-    for (i = 0; i < nx; i++) x[i] = *variable_value(&m->s.v, model_states[i]);
-    return fmi2OK;
+    REQUIRE(c, "fmi2GetContinuousStates", READABLE, MODEL_EXCHANGE);
+    return fmi2_status(get_continuous_states(m, "fmi2GetContinuousStates", x, nx));
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
 {
-    size_t i;
-    fmi2Status status;
-    REQUIRE(c, "fmi2GetNominalsOfContinuousStates", Instantiated | READABLE);
-    ME_ONLY("fmi2GetNominalsOfContinuousStates");
-    if ((status = check_nx(m, "fmi2GetNominalsOfContinuousStates", x_nominal, nx)) != fmi2OK)
-        return status;
-    for (i = 0; i < nx; i++) x_nominal[i] = 1.0;
-    return fmi2OK;
+    REQUIRE(c, "fmi2GetNominalsOfContinuousStates", Instantiated | READABLE, MODEL_EXCHANGE);
+    return fmi2_status(get_nominals(m, "fmi2GetNominalsOfContinuousStates", x_nominal, nx));
 }
 
 /* --------------------------------------------------------------- Co-Simulation -- */
-
-#define CS_ONLY(function)                                                                    \
-    if (m->type != fmi2CoSimulation)                                                         \
-        return error(m, "%s is a Co-Simulation function; this instance is Model Exchange",    \
-                     (function))
 
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                        size_t nvr, const fmi2Integer order[],
                                        const fmi2Real value[])
 {
-    REQUIRE(c, "fmi2SetRealInputDerivatives", InitializationMode | StepComplete);
+    REQUIRE(c, "fmi2SetRealInputDerivatives", InitializationMode | StepComplete, ANY_INTERFACE);
     (void)vr;
     (void)order;
     (void)value;
     if (nvr == 0) return fmi2OK;
-    return error(m, "fmi2SetRealInputDerivatives: this FMU does not interpolate inputs "
-                    "(canInterpolateInputs = false)");
+    return fmi2_status(error(m, "fmi2SetRealInputDerivatives: this FMU does not interpolate "
+                                "inputs (canInterpolateInputs = false)"));
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                         size_t nvr, const fmi2Integer order[], fmi2Real value[])
 {
-    REQUIRE(c, "fmi2GetRealOutputDerivatives", READABLE);
+    REQUIRE(c, "fmi2GetRealOutputDerivatives", READABLE, ANY_INTERFACE);
     (void)vr;
     (void)order;
     (void)value;
-    if (nvr == 0) return fmi2OK;
-    return error(m, "fmi2GetRealOutputDerivatives: this FMU provides no output derivatives "
-                    "(maxOutputDerivativeOrder = 0)");
+    return fmi2_status(no_output_derivatives(m, "fmi2GetRealOutputDerivatives", nvr));
 }
 
 /* Advance from the communication point by h with ceil(h / solver_step) equal RK4 substeps. */
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
-    const double t0 = currentCommunicationPoint, h = communicationStepSize;
-    double dt, tolerance;
-    long n, k;
-    fmi2Status status;
-    REQUIRE(c, "fmi2DoStep", StepComplete);
-    CS_ONLY("fmi2DoStep");
+    REQUIRE(c, "fmi2DoStep", StepComplete, CO_SIMULATION);
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (!isfinite(t0) || !isfinite(h)) return error(m, "fmi2DoStep: non-finite time or step");
-    if (h < 0.0) return error(m, "fmi2DoStep: communicationStepSize %g is negative", h);
-    tolerance = 1e-9 * fmax(1.0, fabs(m->s.time));
-    if (fabs(t0 - m->s.time) > tolerance)
-        return error(m, "fmi2DoStep: currentCommunicationPoint %.17g does not match the FMU's "
-                        "time %.17g (the previous step ended there)",
-                     t0, m->s.time);
-    n = (long)ceil(h / m->s.v.solver_step * (1.0 - 1e-12));
-    if (n < 1) n = 1;
-    dt = h / (double)n;
-    for (k = 0; k < n; k++) {
-        status = integrate(m, t0 + (double)k * dt, dt, "fmi2DoStep");
-        if (status != fmi2OK) {
-            m->s.state = ErrorState;
-            return status;
-        }
-    }
-    m->s.time = t0 + h;
-    m->s.dirty = 1;
-    status = update(m, "fmi2DoStep");
-    if (status != fmi2OK) {
-        m->s.state = ErrorState;
-        return status;
-    }
-    m->last_successful_time = m->s.time;
-    return fmi2OK;
+    return fmi2_status(do_step(m, "fmi2DoStep", currentCommunicationPoint, communicationStepSize));
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c)
 {
-    REQUIRE(c, "fmi2CancelStep", StepComplete | StepFailed);
-    return error(m, "fmi2CancelStep: doStep never runs asynchronously here; nothing to cancel");
+    REQUIRE(c, "fmi2CancelStep", StepComplete | StepFailed, ANY_INTERFACE);
+    return fmi2_status(
+        error(m, "fmi2CancelStep: doStep never runs asynchronously here; nothing to cancel"));
+}
+
+#define NO_KIND (-1) /* a status function of which no kind is provided */
+
+/* The checks of the status functions: `kind` must be the one `provided`, `value` where its
+   status goes. */
+static fmi2Status status_of_kind(fmi2Component c, const char *function, fmi2StatusKind kind,
+                                 int provided, const void *value)
+{
+    REQUIRE(c, function, READABLE, ANY_INTERFACE);
+    if (provided != NO_KIND) {
+        REQUIRE_POINTER(value, function, "value");
+    }
+    if ((int)kind != provided)
+        return fmi2_status(error(m, "%s: status kind %d is not provided", function, (int)kind));
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
-    REQUIRE(c, "fmi2GetStatus", READABLE);
-    REQUIRE_POINTER(value, "fmi2GetStatus", "value");
-    if (s != fmi2DoStepStatus)
-        return error(m, "fmi2GetStatus: status kind %d is not provided", (int)s);
-    *value = m->s.state == ErrorState ? fmi2Error : fmi2OK;
-    return fmi2OK;
+    fmi2Status status = status_of_kind(c, "fmi2GetStatus", s, fmi2DoStepStatus, value);
+    if (status == fmi2OK)
+        *value = ((Instance *)c)->s.state == ErrorState ? fmi2Error : fmi2OK;
+    return status;
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
-    REQUIRE(c, "fmi2GetRealStatus", READABLE);
-    REQUIRE_POINTER(value, "fmi2GetRealStatus", "value");
-    if (s != fmi2LastSuccessfulTime)
-        return error(m, "fmi2GetRealStatus: status kind %d is not provided", (int)s);
-    *value = m->last_successful_time;
-    return fmi2OK;
+    fmi2Status status = status_of_kind(c, "fmi2GetRealStatus", s, fmi2LastSuccessfulTime, value);
+    if (status == fmi2OK) *value = ((Instance *)c)->last_successful_time;
+    return status;
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
 {
-    REQUIRE(c, "fmi2GetIntegerStatus", READABLE);
-    (void)value;
-    return error(m, "fmi2GetIntegerStatus: status kind %d is not provided", (int)s);
+    return status_of_kind(c, "fmi2GetIntegerStatus", s, NO_KIND, value);
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
-    REQUIRE(c, "fmi2GetBooleanStatus", READABLE);
-    REQUIRE_POINTER(value, "fmi2GetBooleanStatus", "value");
-    if (s != fmi2Terminated)
-        return error(m, "fmi2GetBooleanStatus: status kind %d is not provided", (int)s);
-    *value = fmi2False;
-    return fmi2OK;
+    fmi2Status status = status_of_kind(c, "fmi2GetBooleanStatus", s, fmi2Terminated, value);
+    if (status == fmi2OK) *value = fmi2False;
+    return status;
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
 {
-    REQUIRE(c, "fmi2GetStringStatus", READABLE);
-    (void)value;
-    return error(m, "fmi2GetStringStatus: status kind %d is not provided", (int)s);
+    return status_of_kind(c, "fmi2GetStringStatus", s, NO_KIND, value);
 }

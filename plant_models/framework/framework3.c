@@ -1,46 +1,38 @@
 /*
- * One FMI 3.0 implementation (Model Exchange and Co-Simulation) for every fmi-pd plant: the
- * FMI 3.0 counterpart of framework.c, built from the same model.c and generated tables.
+ * The FMI 3.0 API (Model Exchange and Co-Simulation) of every fmi-pd plant: the FMI 3.0
+ * counterpart of framework.c, built from the same model.c and generated tables.
  *
  * A model supplies only its variable tables (generated from model.toml) and
- * model_equations(); this file does the FMI calls: the call sequence of the standard's state
- * machines (a call in the wrong state returns fmi3Error and logs why), value-reference checks,
- * NaN/Inf checks naming the variable, fixed-step RK4 sub-stepping for fmi3DoStep (the same
- * arithmetic as framework.c, so FMI 2.0 and FMI 3.0 builds step identically), FMU states and
- * their serialization, and directional derivatives by central differences.
+ * model_equations(); the FMI logic both versions share is in model_support.c: the call
+ * sequence of the standard's state machines (a call in the wrong state returns fmi3Error and
+ * logs why), value-reference checks, NaN/Inf checks naming the variable, fixed-step RK4
+ * sub-stepping for fmi3DoStep (the same code as for FMI 2.0, so both builds step
+ * identically), FMU states and their serialization, and directional derivatives by central
+ * differences. This file is the FMI 3.0 surface over it: the types, names and statuses of
+ * FMI 3.0, its modes, its logger, and the functions only FMI 3.0 has.
  *
  * Value references are those of the FMI 2.0 build (0 .. N_VARIABLES - 1, all Float64); the
  * independent variable `time`, which FMI 3.0 requires to be declared, has value reference
- * N_VARIABLES. The plants have no events, clocks, structural parameters or variables of other
- * types: the functions for those exist (importers bind every FMI 3.0 function) and return
- * fmi3Error for anything but an empty request.
+ * TIME_VR = N_VARIABLES. The plants have no events, clocks, structural parameters or
+ * variables of other types: the functions for those exist (importers bind every FMI 3.0
+ * function) and return fmi3Error for anything but an empty request.
  */
-#include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
-#include <string.h>
 
 #include "fmi3_api.h"
 #include "fmi_pd_model.h"
 #include "model_support.h"
 
-/* The value reference of the independent variable `time`. */
-#define TIME_VR ((fmi3ValueReference)N_VARIABLES)
-
-/* States of the FMI 3.0 state machines (sections 3.2 and 4.2), as bits. */
-typedef enum {
-    StartAndEnd = 1 << 0,
-    Instantiated = 1 << 1,
+/* The modes of the FMI 3.0 state machines (sections 3.2 and 4.2), in the bits between the
+   states both versions have (model_support.h). */
+enum {
     ConfigurationMode = 1 << 2, /* never entered: the plants have no structural parameters */
     InitializationMode = 1 << 3,
     EventMode = 1 << 4,
     ContinuousTimeMode = 1 << 5,
-    StepMode = 1 << 6,
-    Terminated = 1 << 7,
-    ErrorState = 1 << 8,
-    FatalState = 1 << 9
-} ModelState;
+    StepMode = 1 << 6
+};
 
 #define ANY_BUT_FATAL                                                                        \
     (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepMode |          \
@@ -49,142 +41,64 @@ typedef enum {
 #define READABLE (INITIALIZED | Terminated | ErrorState)
 #define SET_STATES (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepMode)
 
-typedef enum { LOG_CALLS, LOG_WARNING, LOG_ERROR, N_LOG_CATEGORIES } LogCategory;
-static const char *const log_category_names[N_LOG_CATEGORIES] = {
-    "logCalls", "logStatusWarning", "logStatusError"};
-
-/* Everything an FMU state must capture (fmi3GetFMUState). */
 typedef struct {
-    Variables v;
-    double time;
-    ModelState state;
-    int dirty; /* derivatives and outputs must be recomputed */
-} Snapshot;
-
-typedef struct {
-    char instance_name[128];
-    fmi3Type type;
+    Instance shared; /* first: an fmi3Instance is also an Instance */
     fmi3Boolean event_mode_used; /* Co-Simulation: the importer uses Event Mode */
     fmi3LogMessageCallback logger;
     fmi3InstanceEnvironment environment;
-    int log_on[N_LOG_CATEGORIES];
-    Snapshot s;
-} Instance;
+} Fmi3Instance;
 
-#define SERIAL_MAGIC 0x33504d44u /* "DMP3" */
-typedef struct {
-    unsigned magic;
-    unsigned size;
-    char token[64];
-} SerialHeader;
+/* The FMI 3.0 status of a result of the shared logic. */
+static fmi3Status fmi3_status(Status status) { return status == OK ? fmi3OK : fmi3Error; }
 
-/* ---------------------------------------------------------------- logging and checks -- */
-
-static void log_message(Instance *m, fmi3Status status, LogCategory category,
-                        const char *format, ...)
-{
-    char message[1024];
-    va_list args;
-    if (!m->log_on[category] || m->logger == NULL) return;
-    va_start(args, format);
-    vsnprintf(message, sizeof message, format, args);
-    va_end(args);
-    /* FMI 3.0 messages are plain text (no printf format as in FMI 2.0): no escaping. */
-    m->logger(m->environment, status, log_category_names[category], message);
-}
-
-#define LOG_CALL(m, name) log_message((m), fmi3OK, LOG_CALLS, "%s: %s", (m)->instance_name, (name))
-
-static fmi3Status error(Instance *m, const char *format, ...)
-{
-    char message[1024];
-    va_list args;
-    va_start(args, format);
-    vsnprintf(message, sizeof message, format, args);
-    va_end(args);
-    log_message(m, fmi3Error, LOG_ERROR, "%s: %s", m->instance_name, message);
-    return fmi3Error;
-}
-
-static const char *state_name(ModelState state)
-{
-    switch (state) {
-    case StartAndEnd: return "start/end";
-    case Instantiated: return "instantiated";
-    case ConfigurationMode: return "configuration mode";
-    case InitializationMode: return "initialization mode";
-    case EventMode: return "event mode";
-    case ContinuousTimeMode: return "continuous-time mode";
-    case StepMode: return "step mode";
-    case Terminated: return "terminated";
-    case ErrorState: return "error";
-    case FatalState: return "fatal";
-    }
-    return "unknown";
-}
-
-/* Return 0 when `function` may be called in the instance's state, otherwise log why. */
-static int allowed(Instance *m, const char *function, int states)
-{
-    if (m == NULL) return 0;
-    LOG_CALL(m, function);
-    if (m->s.state & states) return 1;
-    error(m, "%s must not be called in state '%s'", function, state_name(m->s.state));
-    return 0;
-}
-
-#define REQUIRE(instance, function, states)                                                  \
+#define REQUIRE(instance, function, states, interfaces)                                      \
     Instance *m = (Instance *)(instance);                                                    \
-    if (!allowed(m, (function), (states))) return fmi3Error
+    if (!allowed(m, (function), (states), (interfaces))) return fmi3Error
 
 #define REQUIRE_POINTER(p, function, what)                                                   \
-    if ((p) == NULL) return error(m, "%s: %s is NULL", (function), (what))
+    if ((p) == NULL) return fmi3_status(null_argument(m, (function), (what)))
 
-#define ME_ONLY(function)                                                                    \
-    if (m->type != fmi3ModelExchange)                                                        \
-        return error(m, "%s is a Model Exchange function; this instance is Co-Simulation",    \
-                     (function))
+/* ------------------------------------------------- what the shared logic needs -- */
 
-#define CS_ONLY(function)                                                                    \
-    if (m->type != fmi3CoSimulation)                                                         \
-        return error(m, "%s is a Co-Simulation function; this instance is Model Exchange",    \
-                     (function))
-
-
-/* ------------------------------------------------------------------ the equations -- */
-
-/* Evaluate the equations at `time`; a NaN or Inf is an error naming the variable. */
-static fmi3Status non_finite(Instance *m, const char *function, Variables *v, int vr,
-                             double time)
+static void log_fmi3(const Instance *m, Status status, LogCategory category, const char *message)
 {
-    double x = *variable_value(v, (unsigned)vr);
-    return error(m, "%s: %s '%s' is %s at t = %.17g", function,
-                 variable_kind_name(model_variables[vr].kind), model_variables[vr].name,
-                 isnan(x) ? "NaN" : "infinite", time);
+    const Fmi3Instance *instance = (const Fmi3Instance *)m;
+    char text[MESSAGE_SIZE];
+    if (instance->logger == NULL) return;
+    /* FMI 3.0 messages are plain text (no printf format as in FMI 2.0): no escaping; the
+       logger is not told the instance, the text names it. */
+    snprintf(text, sizeof text, "%s: %s", m->instance_name, message);
+    instance->logger(instance->environment, fmi3_status(status), log_category_names[category],
+                     text);
 }
 
-static fmi3Status evaluate_at(Instance *m, Variables *v, double time, const char *function)
+static void *allocate_fmi3(const Instance *m, size_t size)
 {
-    int bad = evaluate_equations(v, time);
-    return bad < 0 ? fmi3OK : non_finite(m, function, v, bad, time);
+    (void)m;
+    return calloc(1, size);
 }
 
-static fmi3Status update(Instance *m, const char *function)
+static void release_fmi3(const Instance *m, void *memory)
 {
-    fmi3Status status;
-    if (!m->s.dirty) return fmi3OK;
-    status = evaluate_at(m, &m->s.v, m->s.time, function);
-    if (status == fmi3OK) m->s.dirty = 0;
-    return status;
+    (void)m;
+    free(memory);
 }
 
-/* One RK4 step of size dt (model_support.c); a NaN or Inf names the variable. */
-static fmi3Status integrate(Instance *m, double t, double dt, const char *function)
-{
-    double failed_at = t;
-    int bad = rk4_step(&m->s.v, t, dt, &failed_at);
-    return bad < 0 ? fmi3OK : non_finite(m, function, &m->s.v, bad, failed_at);
-}
+const FmiVersion fmi_version = {
+    .prefix = "fmi3",
+    .state_argument = "FMUState",
+    .n_states_argument = "nContinuousStates",
+    .n_indicators_argument = "nEventIndicators",
+    .seed_argument = "seed",
+    .has_time_variable = 1,
+    .serial_magic = 0x33504d44u, /* "DMP3" */
+    .before_initialization = Instantiated | InitializationMode,
+    .state_names = {"start/end", "instantiated", "configuration mode", "initialization mode",
+                    "event mode", "continuous-time mode", "step mode", "terminated", "error",
+                    "fatal"},
+    .log = log_fmi3,
+    .allocate = allocate_fmi3,
+    .release = release_fmi3};
 
 /* ------------------------------------------------------------- common functions -- */
 
@@ -193,65 +107,31 @@ const char *fmi3GetVersion(void) { return "3.0"; }
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[])
 {
-    size_t i;
-    int j;
-    REQUIRE(instance, "fmi3SetDebugLogging", ANY_BUT_FATAL);
-    if (nCategories == 0) {
-        for (j = 0; j < N_LOG_CATEGORIES; j++) m->log_on[j] = loggingOn;
-        return fmi3OK;
-    }
-    REQUIRE_POINTER(categories, "fmi3SetDebugLogging", "categories");
-    for (i = 0; i < nCategories; i++) {
-        int found = 0;
-        for (j = 0; j < N_LOG_CATEGORIES; j++) {
-            if (categories[i] != NULL && strcmp(categories[i], log_category_names[j]) == 0) {
-                m->log_on[j] = loggingOn;
-                found = 1;
-            }
-        }
-        if (!found)
-            return error(m, "fmi3SetDebugLogging: unknown log category '%s'",
-                         categories[i] ? categories[i] : "(null)");
-    }
-    return fmi3OK;
+    REQUIRE(instance, "fmi3SetDebugLogging", ANY_BUT_FATAL, ANY_INTERFACE);
+    return fmi3_status(
+        set_debug_logging(m, "fmi3SetDebugLogging", loggingOn, nCategories, categories));
 }
 
-static void reset_instance(Instance *m)
+static Fmi3Instance *instantiate(const char *function, Interface type, fmi3String instanceName,
+                                 fmi3String instantiationToken, fmi3Boolean loggingOn,
+                                 fmi3InstanceEnvironment environment,
+                                 fmi3LogMessageCallback logMessage)
 {
-    m->s.v = model_start;
-    m->s.time = 0.0;
-    m->s.state = Instantiated;
-    m->s.dirty = 1;
-}
-
-static Instance *instantiate(const char *function, fmi3Type type, fmi3String instanceName,
-                             fmi3String instantiationToken, fmi3Boolean loggingOn,
-                             fmi3InstanceEnvironment environment,
-                             fmi3LogMessageCallback logMessage)
-{
-    Instance *m = (Instance *)calloc(1, sizeof(Instance));
-    if (m == NULL) {
+    Fmi3Instance *instance = (Fmi3Instance *)calloc(1, sizeof(Fmi3Instance));
+    if (instance == NULL) {
         if (logMessage != NULL)
             logMessage(environment, fmi3Error, "logStatusError", "out of memory");
         return NULL;
     }
-    snprintf(m->instance_name, sizeof m->instance_name, "%s",
-             instanceName ? instanceName : MODEL_IDENTIFIER);
-    m->type = type;
-    m->logger = logMessage;
-    m->environment = environment;
-    m->log_on[LOG_CALLS] = loggingOn;
-    m->log_on[LOG_WARNING] = 1;
-    m->log_on[LOG_ERROR] = 1;
-    reset_instance(m);
-    if (instantiationToken == NULL || strcmp(instantiationToken, MODEL_GUID) != 0) {
-        error(m, "%s: instantiationToken '%s' does not match this binary's '%s'", function,
-              instantiationToken ? instantiationToken : "(null)", MODEL_GUID);
-        free(m);
+    instance->logger = logMessage;
+    instance->environment = environment;
+    init_instance(&instance->shared, instanceName, type, loggingOn);
+    if (instantiated(&instance->shared, function, "instantiationToken", instantiationToken) !=
+        OK) {
+        free(instance);
         return NULL;
     }
-    LOG_CALL(m, function);
-    return m;
+    return instance;
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
@@ -262,7 +142,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
 {
     (void)resourcePath;
     (void)visible;
-    return instantiate("fmi3InstantiateModelExchange", fmi3ModelExchange, instanceName,
+    return instantiate("fmi3InstantiateModelExchange", MODEL_EXCHANGE, instanceName,
                        instantiationToken, loggingOn, instanceEnvironment, logMessage);
 }
 
@@ -273,7 +153,7 @@ fmi3Instance fmi3InstantiateCoSimulation(
     size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
     fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate)
 {
-    Instance *m;
+    Fmi3Instance *instance;
     (void)resourcePath;
     (void)visible;
     /* doStep never returns early and never calls intermediateUpdate
@@ -282,10 +162,10 @@ fmi3Instance fmi3InstantiateCoSimulation(
     (void)requiredIntermediateVariables;
     (void)nRequiredIntermediateVariables;
     (void)intermediateUpdate;
-    m = instantiate("fmi3InstantiateCoSimulation", fmi3CoSimulation, instanceName,
-                    instantiationToken, loggingOn, instanceEnvironment, logMessage);
-    if (m != NULL) m->event_mode_used = eventModeUsed;
-    return m;
+    instance = instantiate("fmi3InstantiateCoSimulation", CO_SIMULATION, instanceName,
+                           instantiationToken, loggingOn, instanceEnvironment, logMessage);
+    if (instance != NULL) instance->event_mode_used = eventModeUsed;
+    return instance;
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(
@@ -314,41 +194,30 @@ fmi3Instance fmi3InstantiateScheduledExecution(
 
 void fmi3FreeInstance(fmi3Instance instance)
 {
-    Instance *m = (Instance *)instance;
-    if (m == NULL) return;
-    LOG_CALL(m, "fmi3FreeInstance");
-    free(m);
+    if (instance == NULL) return;
+    log_call((Instance *)instance, "fmi3FreeInstance");
+    free(instance);
 }
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
                                        fmi3Float64 tolerance, fmi3Float64 startTime,
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
 {
-    REQUIRE(instance, "fmi3EnterInitializationMode", Instantiated);
+    REQUIRE(instance, "fmi3EnterInitializationMode", Instantiated, ANY_INTERFACE);
     (void)toleranceDefined;
     (void)tolerance;
-    if (!isfinite(startTime))
-        return error(m, "fmi3EnterInitializationMode: startTime is not finite");
-    if (stopTimeDefined && !(stopTime >= startTime))
-        return error(m, "fmi3EnterInitializationMode: stopTime %g is before startTime %g",
-                     stopTime, startTime);
-    m->s.time = startTime;
-    m->s.dirty = 1;
+    if (set_start_time(m, "fmi3EnterInitializationMode", startTime, stopTimeDefined, stopTime) !=
+        OK)
+        return fmi3Error;
     m->s.state = InitializationMode;
     return fmi3OK;
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 {
-    fmi3Status status;
-    REQUIRE(instance, "fmi3ExitInitializationMode", InitializationMode);
-    if (m->type == fmi3CoSimulation && !(m->s.v.solver_step > 0.0))
-        return error(m, "fmi3ExitInitializationMode: parameter 'solver_step' must be > 0, is %g",
-                     m->s.v.solver_step);
-    m->s.dirty = 1;
-    status = update(m, "fmi3ExitInitializationMode");
-    if (status != fmi3OK) return status;
-    if (m->type == fmi3ModelExchange || m->event_mode_used)
+    REQUIRE(instance, "fmi3ExitInitializationMode", InitializationMode, ANY_INTERFACE);
+    if (exit_initialization(m, "fmi3ExitInitializationMode") != OK) return fmi3Error;
+    if (m->type == MODEL_EXCHANGE || ((Fmi3Instance *)m)->event_mode_used)
         m->s.state = EventMode;
     else
         m->s.state = StepMode;
@@ -357,117 +226,44 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3EnterEventMode", ContinuousTimeMode | StepMode);
-    if (m->type == fmi3CoSimulation && !m->event_mode_used)
-        return error(m, "fmi3EnterEventMode: this Co-Simulation instance was instantiated "
-                        "with eventModeUsed = false");
+    REQUIRE(instance, "fmi3EnterEventMode", ContinuousTimeMode | StepMode, ANY_INTERFACE);
+    if (m->type == CO_SIMULATION && !((Fmi3Instance *)m)->event_mode_used)
+        return fmi3_status(error(m, "fmi3EnterEventMode: this Co-Simulation instance was "
+                                    "instantiated with eventModeUsed = false"));
     m->s.state = EventMode;
     return fmi3OK;
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3Terminate", EventMode | ContinuousTimeMode | StepMode);
+    REQUIRE(instance, "fmi3Terminate", EventMode | ContinuousTimeMode | StepMode, ANY_INTERFACE);
     m->s.state = Terminated;
     return fmi3OK;
 }
 
 fmi3Status fmi3Reset(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3Reset", ANY_BUT_FATAL);
+    REQUIRE(instance, "fmi3Reset", ANY_BUT_FATAL, ANY_INTERFACE);
     reset_instance(m);
     return fmi3OK;
 }
 
 /* --------------------------------------------------------- getting and setting -- */
 
-/* Check the value references and the value count of a Float64 call; `time` is accepted
-   only where `allow_time` is set. */
-static fmi3Status check_vrs(Instance *m, const char *function,
-                            const fmi3ValueReference vr[], size_t nvr, const void *values,
-                            size_t nValues, int allow_time)
-{
-    size_t i;
-    if (nValues != nvr)
-        return error(m, "%s: nValues = %lu, but %lu value references were given (every "
-                        "variable of this FMU is a scalar)",
-                     function, (unsigned long)nValues, (unsigned long)nvr);
-    if (nvr == 0) return fmi3OK;
-    REQUIRE_POINTER(vr, function, "the value-reference array");
-    REQUIRE_POINTER(values, function, "the value array");
-    for (i = 0; i < nvr; i++) {
-        if (vr[i] == TIME_VR && allow_time) continue;
-        if (vr[i] == TIME_VR)
-            return error(m, "%s: value reference %u is the independent variable 'time', "
-                            "which cannot be used here",
-                         function, (unsigned)vr[i]);
-        if (vr[i] >= N_VARIABLES)
-            return error(m, "%s: unknown value reference %u (this FMU has 0..%u)", function,
-                         (unsigned)vr[i], (unsigned)N_VARIABLES);
-    }
-    return fmi3OK;
-}
-
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues)
 {
-    size_t i;
-    fmi3Status status;
-    REQUIRE(instance, "fmi3GetFloat64", READABLE);
-    status = check_vrs(m, "fmi3GetFloat64", valueReferences, nValueReferences, values, nValues,
-                       1);
-    if (status != fmi3OK) return status;
-    if (m->s.state != ErrorState) {
-        status = update(m, "fmi3GetFloat64");
-        if (status != fmi3OK) return status;
-    }
-    for (i = 0; i < nValueReferences; i++)
-        values[i] = valueReferences[i] == TIME_VR ? m->s.time
-                                                  : *variable_value(&m->s.v, valueReferences[i]);
-    return fmi3OK;
-}
-
-/* Which variables fmi3SetFloat64 may set in the instance's state (FMI 3.0, section 2.3). */
-static fmi3Status check_settable(Instance *m, unsigned vr)
-{
-    const VariableInfo *info = &model_variables[vr];
-    int before_init = m->s.state & (Instantiated | InitializationMode);
-    if (info->kind == KIND_INPUT) return fmi3OK;
-    if ((info->kind == KIND_PARAMETER || info->kind == KIND_STATE) && before_init) return fmi3OK;
-    if (info->kind == KIND_PARAMETER)
-        return error(m, "fmi3SetFloat64: parameter '%s' is fixed: set it before "
-                        "fmi3ExitInitializationMode",
-                     info->name);
-    if (info->kind == KIND_STATE)
-        return error(m, "fmi3SetFloat64: state '%s' can only be set before "
-                        "fmi3ExitInitializationMode (Model Exchange: fmi3SetContinuousStates)",
-                     info->name);
-    return error(m, "fmi3SetFloat64: %s '%s' (value reference %u) is computed by the FMU and "
-                    "cannot be set",
-                 variable_kind_name(info->kind), info->name, vr);
+    REQUIRE(instance, "fmi3GetFloat64", READABLE, ANY_INTERFACE);
+    return fmi3_status(
+        get_reals(m, "fmi3GetFloat64", valueReferences, nValueReferences, values, nValues));
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Float64 values[], size_t nValues)
 {
-    size_t i;
-    fmi3Status status;
-    REQUIRE(instance, "fmi3SetFloat64", SET_STATES);
-    status = check_vrs(m, "fmi3SetFloat64", valueReferences, nValueReferences, values, nValues,
-                       0);
-    if (status != fmi3OK) return status;
-    for (i = 0; i < nValueReferences; i++) {
-        const unsigned vr = valueReferences[i];
-        status = check_settable(m, vr);
-        if (status != fmi3OK) return status;
-        if (!isfinite(values[i]))
-            return error(m, "fmi3SetFloat64: value of %s '%s' is %s",
-                         variable_kind_name(model_variables[vr].kind), model_variables[vr].name,
-                         isnan(values[i]) ? "NaN" : "infinite");
-    }
-    for (i = 0; i < nValueReferences; i++) *variable_value(&m->s.v, valueReferences[i]) = values[i];
-    if (nValueReferences > 0) m->s.dirty = 1;
-    return fmi3OK;
+    REQUIRE(instance, "fmi3SetFloat64", SET_STATES, ANY_INTERFACE);
+    return fmi3_status(
+        set_reals(m, "fmi3SetFloat64", valueReferences, nValueReferences, values, nValues));
 }
 
 /* The plants have only Float64 variables: a value reference of any other type is unknown. */
@@ -475,18 +271,19 @@ static fmi3Status no_variables_of_type(fmi3Instance instance, const char *functi
                                        const char *type, const fmi3ValueReference vr[],
                                        size_t nvr, int states)
 {
-    REQUIRE(instance, function, states);
+    REQUIRE(instance, function, states, ANY_INTERFACE);
     if (nvr == 0) return fmi3OK;
     REQUIRE_POINTER(vr, function, "the value-reference array");
     if (vr[0] < N_VARIABLES)
-        return error(m, "%s: variable '%s' (value reference %u) is a Float64, not a %s",
-                     function, model_variables[vr[0]].name, (unsigned)vr[0], type);
+        return fmi3_status(error(m, "%s: variable '%s' (value reference %u) is a Float64, not "
+                                    "a %s",
+                                 function, model_variables[vr[0]].name, (unsigned)vr[0], type));
     if (vr[0] == TIME_VR)
-        return error(m, "%s: 'time' (value reference %u) is a Float64, not a %s", function,
-                     (unsigned)vr[0], type);
-    return error(m, "%s: unknown value reference %u (this FMU has only Float64 variables, "
-                    "0..%u)",
-                 function, (unsigned)vr[0], (unsigned)N_VARIABLES);
+        return fmi3_status(error(m, "%s: 'time' (value reference %u) is a Float64, not a %s",
+                                 function, (unsigned)vr[0], type));
+    return fmi3_status(error(m, "%s: unknown value reference %u (this FMU has only Float64 "
+                                "variables, 0..%u)",
+                             function, (unsigned)vr[0], TIME_VR));
 }
 
 #define GET_SET_NONE(Type)                                                                   \
@@ -564,12 +361,12 @@ fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
                                                fmi3ValueReference valueReference,
                                                size_t *nDependencies)
 {
-    REQUIRE(instance, "fmi3GetNumberOfVariableDependencies", ANY_BUT_FATAL);
+    REQUIRE(instance, "fmi3GetNumberOfVariableDependencies", ANY_BUT_FATAL, ANY_INTERFACE);
     (void)nDependencies;
-    return error(m, "fmi3GetNumberOfVariableDependencies (value reference %u): not provided "
-                    "at run time; the dependencies are in the ModelStructure of "
-                    "modelDescription.xml",
-                 (unsigned)valueReference);
+    return fmi3_status(error(m, "fmi3GetNumberOfVariableDependencies (value reference %u): not "
+                                "provided at run time; the dependencies are in the "
+                                "ModelStructure of modelDescription.xml",
+                             (unsigned)valueReference));
 }
 
 fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
@@ -579,103 +376,59 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
                                        fmi3DependencyKind dependencyKinds[],
                                        size_t nDependencies)
 {
-    REQUIRE(instance, "fmi3GetVariableDependencies", ANY_BUT_FATAL);
+    REQUIRE(instance, "fmi3GetVariableDependencies", ANY_BUT_FATAL, ANY_INTERFACE);
     (void)elementIndicesOfDependent;
     (void)independents;
     (void)elementIndicesOfIndependents;
     (void)dependencyKinds;
     (void)nDependencies;
-    return error(m, "fmi3GetVariableDependencies (value reference %u): not provided at run "
-                    "time; the dependencies are in the ModelStructure of modelDescription.xml",
-                 (unsigned)dependent);
+    return fmi3_status(error(m, "fmi3GetVariableDependencies (value reference %u): not provided "
+                                "at run time; the dependencies are in the ModelStructure of "
+                                "modelDescription.xml",
+                             (unsigned)dependent));
 }
 
 /* ----------------------------------------------------------------- FMU states -- */
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
-    Snapshot *snapshot;
-    REQUIRE(instance, "fmi3GetFMUState", ANY_BUT_FATAL);
-    REQUIRE_POINTER(FMUState, "fmi3GetFMUState", "FMUState");
-    snapshot = (Snapshot *)*FMUState;
-    if (snapshot == NULL) {
-        snapshot = (Snapshot *)calloc(1, sizeof(Snapshot));
-        if (snapshot == NULL) return error(m, "fmi3GetFMUState: out of memory");
-    }
-    *snapshot = m->s;
-    *FMUState = snapshot;
-    return fmi3OK;
+    REQUIRE(instance, "fmi3GetFMUState", ANY_BUT_FATAL, ANY_INTERFACE);
+    return fmi3_status(get_fmu_state(m, "fmi3GetFMUState", FMUState));
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState)
 {
-    REQUIRE(instance, "fmi3SetFMUState", ANY_BUT_FATAL);
-    REQUIRE_POINTER(FMUState, "fmi3SetFMUState", "FMUState");
-    m->s = *(const Snapshot *)FMUState;
-    return fmi3OK;
+    REQUIRE(instance, "fmi3SetFMUState", ANY_BUT_FATAL, ANY_INTERFACE);
+    return fmi3_status(set_fmu_state(m, "fmi3SetFMUState", FMUState));
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
-    REQUIRE(instance, "fmi3FreeFMUState", ANY_BUT_FATAL);
-    REQUIRE_POINTER(FMUState, "fmi3FreeFMUState", "FMUState");
-    free(*FMUState);
-    *FMUState = NULL;
-    return fmi3OK;
+    REQUIRE(instance, "fmi3FreeFMUState", ANY_BUT_FATAL, ANY_INTERFACE);
+    return fmi3_status(free_fmu_state(m, "fmi3FreeFMUState", FMUState));
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
                                       size_t *size)
 {
-    REQUIRE(instance, "fmi3SerializedFMUStateSize", ANY_BUT_FATAL);
-    REQUIRE_POINTER(FMUState, "fmi3SerializedFMUStateSize", "FMUState");
-    REQUIRE_POINTER(size, "fmi3SerializedFMUStateSize", "size");
-    *size = sizeof(SerialHeader) + sizeof(Snapshot);
-    return fmi3OK;
+    REQUIRE(instance, "fmi3SerializedFMUStateSize", ANY_BUT_FATAL, ANY_INTERFACE);
+    return fmi3_status(serialized_size(m, "fmi3SerializedFMUStateSize", FMUState, size));
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                                  fmi3Byte serializedState[], size_t size)
 {
-    SerialHeader header;
-    REQUIRE(instance, "fmi3SerializeFMUState", ANY_BUT_FATAL);
-    REQUIRE_POINTER(FMUState, "fmi3SerializeFMUState", "FMUState");
-    REQUIRE_POINTER(serializedState, "fmi3SerializeFMUState", "serializedState");
-    if (size < sizeof header + sizeof(Snapshot))
-        return error(m, "fmi3SerializeFMUState: buffer of %lu bytes is too small (%lu needed)",
-                     (unsigned long)size, (unsigned long)(sizeof header + sizeof(Snapshot)));
-    memset(&header, 0, sizeof header);
-    header.magic = SERIAL_MAGIC;
-    header.size = (unsigned)sizeof(Snapshot);
-    snprintf(header.token, sizeof header.token, "%s", MODEL_GUID);
-    memcpy(serializedState, &header, sizeof header);
-    memcpy(serializedState + sizeof header, FMUState, sizeof(Snapshot));
-    return fmi3OK;
+    REQUIRE(instance, "fmi3SerializeFMUState", ANY_BUT_FATAL, ANY_INTERFACE);
+    return fmi3_status(
+        serialize_state(m, "fmi3SerializeFMUState", FMUState, serializedState, size));
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
                                    size_t size, fmi3FMUState *FMUState)
 {
-    SerialHeader header;
-    Snapshot *snapshot;
-    REQUIRE(instance, "fmi3DeserializeFMUState", ANY_BUT_FATAL);
-    REQUIRE_POINTER(serializedState, "fmi3DeserializeFMUState", "serializedState");
-    REQUIRE_POINTER(FMUState, "fmi3DeserializeFMUState", "FMUState");
-    if (size != sizeof header + sizeof(Snapshot))
-        return error(m, "fmi3DeserializeFMUState: %lu bytes given, a state of this FMU has %lu",
-                     (unsigned long)size, (unsigned long)(sizeof header + sizeof(Snapshot)));
-    memcpy(&header, serializedState, sizeof header);
-    if (header.magic != SERIAL_MAGIC || header.size != sizeof(Snapshot) ||
-        strncmp(header.token, MODEL_GUID, sizeof header.token) != 0)
-        return error(m, "fmi3DeserializeFMUState: the bytes are not a state of this FMU");
-    snapshot = (Snapshot *)*FMUState;
-    if (snapshot == NULL) {
-        snapshot = (Snapshot *)calloc(1, sizeof(Snapshot));
-        if (snapshot == NULL) return error(m, "fmi3DeserializeFMUState: out of memory");
-    }
-    memcpy(snapshot, serializedState + sizeof header, sizeof(Snapshot));
-    *FMUState = snapshot;
-    return fmi3OK;
+    REQUIRE(instance, "fmi3DeserializeFMUState", ANY_BUT_FATAL, ANY_INTERFACE);
+    return fmi3_status(
+        deserialize_state(m, "fmi3DeserializeFMUState", serializedState, size, FMUState));
 }
 
 /* ---------------------------------------------------------- partial derivatives -- */
@@ -687,30 +440,10 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
                                         const fmi3Float64 seed[], size_t nSeed,
                                         fmi3Float64 sensitivity[], size_t nSensitivity)
 {
-    const char *function = "fmi3GetDirectionalDerivative";
-    size_t i;
-    int bad;
-    fmi3Status status;
-    REQUIRE(instance, function, INITIALIZED | Terminated);
-    if ((status = check_vrs(m, function, unknowns, nUnknowns, sensitivity, nSensitivity, 0)) !=
-            fmi3OK ||
-        (status = check_vrs(m, function, knowns, nKnowns, seed, nSeed, 0)) != fmi3OK)
-        return status;
-    for (i = 0; i < nKnowns; i++) {
-        VariableKind kind = model_variables[knowns[i]].kind;
-        if (variable_is_computed(kind))
-            return error(m, "%s: known '%s' is a %s, not a state, input or parameter", function,
-                         model_variables[knowns[i]].name, variable_kind_name(kind));
-        if (!isfinite(seed[i]))
-            return error(m, "%s: seed[%lu] is not finite", function, (unsigned long)i);
-    }
-    bad = central_difference(&m->s.v, m->s.time, knowns, nKnowns, seed, unknowns, nUnknowns,
-                             sensitivity);
-    if (bad >= 0)
-        return error(m, "%s: %s '%s' is not finite near the point (t = %.17g)", function,
-                     variable_kind_name(model_variables[bad].kind), model_variables[bad].name,
-                     m->s.time);
-    return fmi3OK;
+    REQUIRE(instance, "fmi3GetDirectionalDerivative", INITIALIZED | Terminated, ANY_INTERFACE);
+    return fmi3_status(directional_derivative(m, "fmi3GetDirectionalDerivative", unknowns,
+                                              nUnknowns, sensitivity, nSensitivity, knowns,
+                                              nKnowns, seed, nSeed));
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
@@ -718,7 +451,7 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
                                     size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
                                     fmi3Float64 sensitivity[], size_t nSensitivity)
 {
-    REQUIRE(instance, "fmi3GetAdjointDerivative", ANY_BUT_FATAL);
+    REQUIRE(instance, "fmi3GetAdjointDerivative", ANY_BUT_FATAL, ANY_INTERFACE);
     (void)unknowns;
     (void)nUnknowns;
     (void)knowns;
@@ -727,21 +460,24 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
     (void)nSeed;
     (void)sensitivity;
     (void)nSensitivity;
-    return error(m, "fmi3GetAdjointDerivative: not provided (providesAdjointDerivatives = "
-                    "false); use fmi3GetDirectionalDerivative");
+    return fmi3_status(error(m, "fmi3GetAdjointDerivative: not provided "
+                                "(providesAdjointDerivatives = false); use "
+                                "fmi3GetDirectionalDerivative"));
 }
 
 /* ------------------------------------------------------------ configuration mode -- */
 
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3EnterConfigurationMode", Instantiated | EventMode | StepMode);
-    return error(m, "fmi3EnterConfigurationMode: this FMU has no structural parameters");
+    REQUIRE(instance, "fmi3EnterConfigurationMode", Instantiated | EventMode | StepMode,
+            ANY_INTERFACE);
+    return fmi3_status(
+        error(m, "fmi3EnterConfigurationMode: this FMU has no structural parameters"));
 }
 
 fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3ExitConfigurationMode", ConfigurationMode);
+    REQUIRE(instance, "fmi3ExitConfigurationMode", ConfigurationMode, ANY_INTERFACE);
     return fmi3OK; /* unreachable: Configuration Mode is never entered */
 }
 
@@ -750,93 +486,45 @@ fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance)
 static fmi3Status no_clocks(fmi3Instance instance, const char *function,
                             const fmi3ValueReference vr[], size_t nvr)
 {
-    REQUIRE(instance, function, ANY_BUT_FATAL);
+    REQUIRE(instance, function, ANY_BUT_FATAL, ANY_INTERFACE);
     if (nvr == 0) return fmi3OK;
     REQUIRE_POINTER(vr, function, "the value-reference array");
-    return error(m, "%s: value reference %u is not a clock (this FMU has no clocks)", function,
-                 (unsigned)vr[0]);
+    return fmi3_status(error(m, "%s: value reference %u is not a clock (this FMU has no "
+                                "clocks)",
+                             function, (unsigned)vr[0]));
 }
 
-fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance,
-                                  const fmi3ValueReference valueReferences[],
-                                  size_t nValueReferences, fmi3Float64 intervals[],
-                                  fmi3IntervalQualifier qualifiers[])
-{
-    (void)intervals;
-    (void)qualifiers;
-    return no_clocks(instance, "fmi3GetIntervalDecimal", valueReferences, nValueReferences);
-}
+/* A clock function fmi3<Name>: `unused` voids the arguments after the value references. */
+#define NO_CLOCKS(Name, unused, ...)                                                         \
+    fmi3Status fmi3##Name(fmi3Instance instance, const fmi3ValueReference valueReferences[], \
+                          size_t nValueReferences, __VA_ARGS__)                              \
+    {                                                                                        \
+        unused;                                                                              \
+        return no_clocks(instance, "fmi3" #Name, valueReferences, nValueReferences);         \
+    }
 
-fmi3Status fmi3GetIntervalFraction(fmi3Instance instance,
-                                   const fmi3ValueReference valueReferences[],
-                                   size_t nValueReferences, fmi3UInt64 counters[],
-                                   fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[])
-{
-    (void)counters;
-    (void)resolutions;
-    (void)qualifiers;
-    return no_clocks(instance, "fmi3GetIntervalFraction", valueReferences, nValueReferences);
-}
-
-fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                               size_t nValueReferences, fmi3Float64 shifts[])
-{
-    (void)shifts;
-    return no_clocks(instance, "fmi3GetShiftDecimal", valueReferences, nValueReferences);
-}
-
-fmi3Status fmi3GetShiftFraction(fmi3Instance instance,
-                                const fmi3ValueReference valueReferences[],
-                                size_t nValueReferences, fmi3UInt64 counters[],
-                                fmi3UInt64 resolutions[])
-{
-    (void)counters;
-    (void)resolutions;
-    return no_clocks(instance, "fmi3GetShiftFraction", valueReferences, nValueReferences);
-}
-
-fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance,
-                                  const fmi3ValueReference valueReferences[],
-                                  size_t nValueReferences, const fmi3Float64 intervals[])
-{
-    (void)intervals;
-    return no_clocks(instance, "fmi3SetIntervalDecimal", valueReferences, nValueReferences);
-}
-
-fmi3Status fmi3SetIntervalFraction(fmi3Instance instance,
-                                   const fmi3ValueReference valueReferences[],
-                                   size_t nValueReferences, const fmi3UInt64 counters[],
-                                   const fmi3UInt64 resolutions[])
-{
-    (void)counters;
-    (void)resolutions;
-    return no_clocks(instance, "fmi3SetIntervalFraction", valueReferences, nValueReferences);
-}
-
-fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                               size_t nValueReferences, const fmi3Float64 shifts[])
-{
-    (void)shifts;
-    return no_clocks(instance, "fmi3SetShiftDecimal", valueReferences, nValueReferences);
-}
-
-fmi3Status fmi3SetShiftFraction(fmi3Instance instance,
-                                const fmi3ValueReference valueReferences[],
-                                size_t nValueReferences, const fmi3UInt64 counters[],
-                                const fmi3UInt64 resolutions[])
-{
-    (void)counters;
-    (void)resolutions;
-    return no_clocks(instance, "fmi3SetShiftFraction", valueReferences, nValueReferences);
-}
+NO_CLOCKS(GetIntervalDecimal, ((void)intervals, (void)qualifiers), fmi3Float64 intervals[],
+          fmi3IntervalQualifier qualifiers[])
+NO_CLOCKS(GetIntervalFraction, ((void)counters, (void)resolutions, (void)qualifiers),
+          fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[])
+NO_CLOCKS(GetShiftDecimal, (void)shifts, fmi3Float64 shifts[])
+NO_CLOCKS(GetShiftFraction, ((void)counters, (void)resolutions), fmi3UInt64 counters[],
+          fmi3UInt64 resolutions[])
+NO_CLOCKS(SetIntervalDecimal, (void)intervals, const fmi3Float64 intervals[])
+NO_CLOCKS(SetIntervalFraction, ((void)counters, (void)resolutions), const fmi3UInt64 counters[],
+          const fmi3UInt64 resolutions[])
+NO_CLOCKS(SetShiftDecimal, (void)shifts, const fmi3Float64 shifts[])
+NO_CLOCKS(SetShiftFraction, ((void)counters, (void)resolutions), const fmi3UInt64 counters[],
+          const fmi3UInt64 resolutions[])
 
 /* -------------------------------------------------------------- discrete states -- */
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3EvaluateDiscreteStates", ANY_BUT_FATAL);
-    return error(m, "fmi3EvaluateDiscreteStates: not provided (providesEvaluateDiscreteStates "
-                    "= false; this FMU has no discrete states)");
+    REQUIRE(instance, "fmi3EvaluateDiscreteStates", ANY_BUT_FATAL, ANY_INTERFACE);
+    return fmi3_status(error(m, "fmi3EvaluateDiscreteStates: not provided "
+                                "(providesEvaluateDiscreteStates = false; this FMU has no "
+                                "discrete states)"));
 }
 
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
@@ -847,7 +535,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Float64 *nextEventTime)
 {
     const char *function = "fmi3UpdateDiscreteStates";
-    REQUIRE(instance, function, EventMode);
+    REQUIRE(instance, function, EventMode, ANY_INTERFACE);
     REQUIRE_POINTER(discreteStatesNeedUpdate, function, "discreteStatesNeedUpdate");
     REQUIRE_POINTER(terminateSimulation, function, "terminateSimulation");
     REQUIRE_POINTER(nominalsOfContinuousStatesChanged, function,
@@ -861,15 +549,14 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     *valuesOfContinuousStatesChanged = fmi3False;
     *nextEventTimeDefined = fmi3False;
     *nextEventTime = 0.0;
-    return update(m, function);
+    return fmi3_status(update(m, function));
 }
 
 /* ------------------------------------------------------------- Model Exchange -- */
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3EnterContinuousTimeMode", EventMode);
-    ME_ONLY("fmi3EnterContinuousTimeMode");
+    REQUIRE(instance, "fmi3EnterContinuousTimeMode", EventMode, MODEL_EXCHANGE);
     m->s.state = ContinuousTimeMode;
     return fmi3OK;
 }
@@ -879,121 +566,65 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminateSimulation)
 {
-    REQUIRE(instance, "fmi3CompletedIntegratorStep", ContinuousTimeMode);
-    ME_ONLY("fmi3CompletedIntegratorStep");
+    REQUIRE(instance, "fmi3CompletedIntegratorStep", ContinuousTimeMode, MODEL_EXCHANGE);
     (void)noSetFMUStatePriorToCurrentPoint;
     REQUIRE_POINTER(enterEventMode, "fmi3CompletedIntegratorStep", "enterEventMode");
     REQUIRE_POINTER(terminateSimulation, "fmi3CompletedIntegratorStep", "terminateSimulation");
     *enterEventMode = fmi3False;
     *terminateSimulation = fmi3False;
-    return update(m, "fmi3CompletedIntegratorStep");
+    return fmi3_status(update(m, "fmi3CompletedIntegratorStep"));
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
 {
-    REQUIRE(instance, "fmi3SetTime", EventMode | ContinuousTimeMode);
-    ME_ONLY("fmi3SetTime");
-    if (!isfinite(time)) return error(m, "fmi3SetTime: time is not finite");
-    m->s.time = time;
-    m->s.dirty = 1;
-    return fmi3OK;
-}
-
-static fmi3Status check_nx(Instance *m, const char *function, const void *array, size_t nx)
-{
-    if (nx != N_STATES)
-        return error(m, "%s: nContinuousStates = %lu, but this FMU has %d continuous states",
-                     function, (unsigned long)nx, N_STATES);
-    if (nx > 0 && array == NULL) return error(m, "%s: the array is NULL", function);
-    return fmi3OK;
+    REQUIRE(instance, "fmi3SetTime", EventMode | ContinuousTimeMode, MODEL_EXCHANGE);
+    return fmi3_status(set_time(m, "fmi3SetTime", time));
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates)
 {
-    size_t i;
-    fmi3Status status;
-    REQUIRE(instance, "fmi3SetContinuousStates", ContinuousTimeMode | EventMode);
-    ME_ONLY("fmi3SetContinuousStates");
-    if ((status = check_nx(m, "fmi3SetContinuousStates", continuousStates, nContinuousStates)) !=
-        fmi3OK)
-        return status;
-    for (i = 0; i < nContinuousStates; i++) {
-        if (!isfinite(continuousStates[i]))
-            return error(m, "fmi3SetContinuousStates: state '%s' is %s",
-                         model_variables[model_states[i]].name,
-                         isnan(continuousStates[i]) ? "NaN" : "infinite");
-    }
-    for (i = 0; i < nContinuousStates; i++)
-        *variable_value(&m->s.v, model_states[i]) = continuousStates[i];
-    m->s.dirty = 1;
-    return fmi3OK;
+    REQUIRE(instance, "fmi3SetContinuousStates", ContinuousTimeMode | EventMode, MODEL_EXCHANGE);
+    return fmi3_status(set_continuous_states(m, "fmi3SetContinuousStates", continuousStates,
+                                             nContinuousStates));
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates)
 {
-    const char *function = "fmi3GetContinuousStateDerivatives";
-    size_t i;
-    fmi3Status status;
-    REQUIRE(instance, function, READABLE);
-    ME_ONLY(function);
-    if ((status = check_nx(m, function, derivatives, nContinuousStates)) != fmi3OK)
-        return status;
-    if (m->s.state != ErrorState && (status = update(m, function)) != fmi3OK) {
-        m->s.state = ErrorState;
-        return status;
-    }
-    for (i = 0; i < nContinuousStates; i++)
-        derivatives[i] = *variable_value(&m->s.v, model_derivatives[i]);
-    return fmi3OK;
+    REQUIRE(instance, "fmi3GetContinuousStateDerivatives", READABLE, MODEL_EXCHANGE);
+    return fmi3_status(get_derivatives(m, "fmi3GetContinuousStateDerivatives", derivatives,
+                                       nContinuousStates));
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
                                   size_t nEventIndicators)
 {
-    REQUIRE(instance, "fmi3GetEventIndicators", READABLE);
-    ME_ONLY("fmi3GetEventIndicators");
+    REQUIRE(instance, "fmi3GetEventIndicators", READABLE, MODEL_EXCHANGE);
     (void)eventIndicators;
-    if (nEventIndicators != 0)
-        return error(m, "fmi3GetEventIndicators: nEventIndicators = %lu, but this FMU has no "
-                        "event indicators",
-                     (unsigned long)nEventIndicators);
-    return fmi3OK;
+    return fmi3_status(no_event_indicators(m, "fmi3GetEventIndicators", nEventIndicators));
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
                                    size_t nContinuousStates)
 {
-    size_t i;
-    fmi3Status status;
-    REQUIRE(instance, "fmi3GetContinuousStates", READABLE);
-    ME_ONLY("fmi3GetContinuousStates");
-    if ((status = check_nx(m, "fmi3GetContinuousStates", continuousStates, nContinuousStates)) !=
-        fmi3OK)
-        return status;
-    for (i = 0; i < nContinuousStates; i++)
-        continuousStates[i] = *variable_value(&m->s.v, model_states[i]);
-    return fmi3OK;
+    REQUIRE(instance, "fmi3GetContinuousStates", READABLE, MODEL_EXCHANGE);
+    return fmi3_status(get_continuous_states(m, "fmi3GetContinuousStates", continuousStates,
+                                             nContinuousStates));
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates)
 {
-    const char *function = "fmi3GetNominalsOfContinuousStates";
-    size_t i;
-    fmi3Status status;
-    REQUIRE(instance, function, Instantiated | READABLE);
-    ME_ONLY(function);
-    if ((status = check_nx(m, function, nominals, nContinuousStates)) != fmi3OK) return status;
-    for (i = 0; i < nContinuousStates; i++) nominals[i] = 1.0;
-    return fmi3OK;
+    REQUIRE(instance, "fmi3GetNominalsOfContinuousStates", Instantiated | READABLE,
+            MODEL_EXCHANGE);
+    return fmi3_status(
+        get_nominals(m, "fmi3GetNominalsOfContinuousStates", nominals, nContinuousStates));
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
 {
-    REQUIRE(instance, "fmi3GetNumberOfEventIndicators", ANY_BUT_FATAL);
-    ME_ONLY("fmi3GetNumberOfEventIndicators");
+    REQUIRE(instance, "fmi3GetNumberOfEventIndicators", ANY_BUT_FATAL, MODEL_EXCHANGE);
     REQUIRE_POINTER(nEventIndicators, "fmi3GetNumberOfEventIndicators", "nEventIndicators");
     *nEventIndicators = 0;
     return fmi3OK;
@@ -1001,8 +632,7 @@ fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventI
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
 {
-    REQUIRE(instance, "fmi3GetNumberOfContinuousStates", ANY_BUT_FATAL);
-    ME_ONLY("fmi3GetNumberOfContinuousStates");
+    REQUIRE(instance, "fmi3GetNumberOfContinuousStates", ANY_BUT_FATAL, MODEL_EXCHANGE);
     REQUIRE_POINTER(nContinuousStates, "fmi3GetNumberOfContinuousStates", "nContinuousStates");
     *nContinuousStates = N_STATES;
     return fmi3OK;
@@ -1012,8 +642,7 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nConti
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3EnterStepMode", EventMode);
-    CS_ONLY("fmi3EnterStepMode");
+    REQUIRE(instance, "fmi3EnterStepMode", EventMode, CO_SIMULATION);
     m->s.state = StepMode;
     return fmi3OK;
 }
@@ -1023,15 +652,14 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance,
                                     size_t nValueReferences, const fmi3Int32 orders[],
                                     fmi3Float64 values[], size_t nValues)
 {
-    REQUIRE(instance, "fmi3GetOutputDerivatives", StepMode | EventMode | Terminated | ErrorState);
-    CS_ONLY("fmi3GetOutputDerivatives");
+    REQUIRE(instance, "fmi3GetOutputDerivatives", StepMode | EventMode | Terminated | ErrorState,
+            CO_SIMULATION);
     (void)valueReferences;
     (void)orders;
     (void)values;
     (void)nValues;
-    if (nValueReferences == 0) return fmi3OK;
-    return error(m, "fmi3GetOutputDerivatives: this FMU provides no output derivatives "
-                    "(maxOutputDerivativeOrder = 0)");
+    return fmi3_status(
+        no_output_derivatives(m, "fmi3GetOutputDerivatives", nValueReferences));
 }
 
 /* Advance from the communication point by h with ceil(h / solver_step) equal RK4 substeps. */
@@ -1041,12 +669,8 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime)
 {
-    const double t0 = currentCommunicationPoint, h = communicationStepSize;
-    double dt, tolerance;
-    long n, k;
-    fmi3Status status;
-    REQUIRE(instance, "fmi3DoStep", StepMode);
-    CS_ONLY("fmi3DoStep");
+    Status status;
+    REQUIRE(instance, "fmi3DoStep", StepMode, CO_SIMULATION);
     (void)noSetFMUStatePriorToCurrentPoint;
     REQUIRE_POINTER(eventHandlingNeeded, "fmi3DoStep", "eventHandlingNeeded");
     REQUIRE_POINTER(terminateSimulation, "fmi3DoStep", "terminateSimulation");
@@ -1056,32 +680,9 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
     *lastSuccessfulTime = m->s.time;
-    if (!isfinite(t0) || !isfinite(h)) return error(m, "fmi3DoStep: non-finite time or step");
-    if (h < 0.0) return error(m, "fmi3DoStep: communicationStepSize %g is negative", h);
-    tolerance = 1e-9 * fmax(1.0, fabs(m->s.time));
-    if (fabs(t0 - m->s.time) > tolerance)
-        return error(m, "fmi3DoStep: currentCommunicationPoint %.17g does not match the FMU's "
-                        "time %.17g (the previous step ended there)",
-                     t0, m->s.time);
-    n = (long)ceil(h / m->s.v.solver_step * (1.0 - 1e-12));
-    if (n < 1) n = 1;
-    dt = h / (double)n;
-    for (k = 0; k < n; k++) {
-        status = integrate(m, t0 + (double)k * dt, dt, "fmi3DoStep");
-        if (status != fmi3OK) {
-            m->s.state = ErrorState;
-            return status;
-        }
-    }
-    m->s.time = t0 + h;
-    m->s.dirty = 1;
-    status = update(m, "fmi3DoStep");
-    if (status != fmi3OK) {
-        m->s.state = ErrorState;
-        return status;
-    }
-    *lastSuccessfulTime = m->s.time;
-    return fmi3OK;
+    status = do_step(m, "fmi3DoStep", currentCommunicationPoint, communicationStepSize);
+    if (status == OK) *lastSuccessfulTime = m->s.time;
+    return fmi3_status(status);
 }
 
 /* ---------------------------------------------------------- Scheduled Execution -- */
@@ -1089,9 +690,9 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
 fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
                                       fmi3Float64 activationTime)
 {
-    REQUIRE(instance, "fmi3ActivateModelPartition", ANY_BUT_FATAL);
+    REQUIRE(instance, "fmi3ActivateModelPartition", ANY_BUT_FATAL, ANY_INTERFACE);
     (void)activationTime;
-    return error(m, "fmi3ActivateModelPartition (clock %u): Scheduled Execution is not "
-                    "supported by this FMU",
-                 (unsigned)clockReference);
+    return fmi3_status(error(m, "fmi3ActivateModelPartition (clock %u): Scheduled Execution is "
+                                "not supported by this FMU",
+                             (unsigned)clockReference));
 }

@@ -1,8 +1,14 @@
-/* The FMI-independent numerics of the plant FMUs (see model_support.h). */
+/* What the plant FMUs share whatever their FMI version: numerics and FMI logic (see
+   model_support.h). */
 #include <float.h>
 #include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
 
 #include "model_support.h"
+
+/* -------------------------------------------------------------------- numerics -- */
 
 double *variable_value(Variables *v, unsigned vr)
 {
@@ -89,4 +95,495 @@ int central_difference(const Variables *v, double time, const unsigned known[], 
         sensitivity[i] = (*variable_value(&plus, unknown[i]) -
                           *variable_value(&minus, unknown[i])) / (2.0 * h);
     return -1;
+}
+
+/* ------------------------------------------------------------------- FMI logic -- */
+
+#define REQUIRE_POINTER(p, function, what)                                                   \
+    if ((p) == NULL) return null_argument(m, (function), (what))
+
+const char *const log_category_names[N_LOG_CATEGORIES] = {
+    "logCalls", "logStatusWarning", "logStatusError"};
+
+/* A message in `category`, if the importer enabled it. */
+static void log_message(const Instance *m, Status status, LogCategory category,
+                        const char *format, ...) PRINTF_LIKE(4, 5);
+
+static void log_message(const Instance *m, Status status, LogCategory category,
+                        const char *format, ...)
+{
+    char message[MESSAGE_SIZE];
+    va_list args;
+    if (!m->log_on[category]) return;
+    va_start(args, format);
+    vsnprintf(message, sizeof message, format, args);
+    va_end(args);
+    fmi_version.log(m, status, category, message);
+}
+
+void log_call(const Instance *m, const char *function)
+{
+    log_message(m, OK, LOG_CALLS, "%s", function);
+}
+
+Status error(const Instance *m, const char *format, ...)
+{
+    char message[MESSAGE_SIZE];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(message, sizeof message, format, args);
+    va_end(args);
+    log_message(m, Error, LOG_ERROR, "%s", message);
+    return Error;
+}
+
+Status null_argument(const Instance *m, const char *function, const char *what)
+{
+    return error(m, "%s: %s is NULL", function, what);
+}
+
+static const char *state_name(int state)
+{
+    int i;
+    for (i = 0; i < N_MACHINE_STATES; i++) {
+        if (state == 1 << i) return fmi_version.state_names[i];
+    }
+    return "unknown";
+}
+
+int allowed(const Instance *m, const char *function, int states, Interface interfaces)
+{
+    if (m == NULL) return 0;
+    log_call(m, function);
+    if (!(m->s.state & states)) {
+        error(m, "%s must not be called in state '%s'", function, state_name(m->s.state));
+        return 0;
+    }
+    if (!(m->type & interfaces)) {
+        if (interfaces == MODEL_EXCHANGE)
+            error(m, "%s is a Model Exchange function; this instance is Co-Simulation", function);
+        else
+            error(m, "%s is a Co-Simulation function; this instance is Model Exchange", function);
+        return 0;
+    }
+    return 1;
+}
+
+/* ------------------------------------------------------------------ the equations -- */
+
+/* The error of a NaN or Inf of variable `vr` in `v` at `time`. */
+static Status non_finite(const Instance *m, const char *function, Variables *v, int vr,
+                         double time)
+{
+    double x = *variable_value(v, (unsigned)vr);
+    return error(m, "%s: %s '%s' is %s at t = %.17g", function,
+                 variable_kind_name(model_variables[vr].kind), model_variables[vr].name,
+                 isnan(x) ? "NaN" : "infinite", time);
+}
+
+Status update(Instance *m, const char *function)
+{
+    int bad;
+    if (!m->s.dirty) return OK;
+    bad = evaluate_equations(&m->s.v, m->s.time);
+    if (bad >= 0) return non_finite(m, function, &m->s.v, bad, m->s.time);
+    m->s.dirty = 0;
+    return OK;
+}
+
+/* One RK4 step of size dt; a NaN or Inf names the variable. */
+static Status integrate(Instance *m, double t, double dt, const char *function)
+{
+    double failed_at = t;
+    int bad = rk4_step(&m->s.v, t, dt, &failed_at);
+    return bad < 0 ? OK : non_finite(m, function, &m->s.v, bad, failed_at);
+}
+
+/* ------------------------------------------------- instance and common functions -- */
+
+void init_instance(Instance *m, const char *name, Interface type, int logging_on)
+{
+    snprintf(m->instance_name, sizeof m->instance_name, "%s", name ? name : MODEL_IDENTIFIER);
+    m->type = type;
+    m->log_on[LOG_CALLS] = logging_on;
+    m->log_on[LOG_WARNING] = 1;
+    m->log_on[LOG_ERROR] = 1;
+    reset_instance(m);
+}
+
+Status instantiated(const Instance *m, const char *function, const char *what,
+                    const char *token)
+{
+    if (token == NULL || strcmp(token, MODEL_GUID) != 0)
+        return error(m, "%s: %s '%s' does not match this binary's '%s'", function, what,
+                     token ? token : "(null)", MODEL_GUID);
+    log_call(m, function);
+    return OK;
+}
+
+void reset_instance(Instance *m)
+{
+    m->s.v = model_start;
+    m->s.time = 0.0;
+    m->s.state = Instantiated;
+    m->s.dirty = 1;
+    m->last_successful_time = 0.0;
+}
+
+Status set_debug_logging(Instance *m, const char *function, int on, size_t n,
+                         const char *const categories[])
+{
+    size_t i;
+    int j;
+    if (n == 0) {
+        for (j = 0; j < N_LOG_CATEGORIES; j++) m->log_on[j] = on;
+        return OK;
+    }
+    REQUIRE_POINTER(categories, function, "categories");
+    for (i = 0; i < n; i++) {
+        int found = 0;
+        for (j = 0; j < N_LOG_CATEGORIES; j++) {
+            if (categories[i] != NULL && strcmp(categories[i], log_category_names[j]) == 0) {
+                m->log_on[j] = on;
+                found = 1;
+            }
+        }
+        if (!found)
+            return error(m, "%s: unknown log category '%s'", function,
+                         categories[i] ? categories[i] : "(null)");
+    }
+    return OK;
+}
+
+Status set_start_time(Instance *m, const char *function, double start, int stop_defined,
+                      double stop)
+{
+    if (!isfinite(start)) return error(m, "%s: startTime is not finite", function);
+    if (stop_defined && !(stop >= start))
+        return error(m, "%s: stopTime %g is before startTime %g", function, stop, start);
+    m->s.time = start;
+    m->last_successful_time = start;
+    m->s.dirty = 1;
+    return OK;
+}
+
+Status exit_initialization(Instance *m, const char *function)
+{
+    if (m->type == CO_SIMULATION && !(m->s.v.solver_step > 0.0))
+        return error(m, "%s: parameter 'solver_step' must be > 0, is %g", function,
+                     m->s.v.solver_step);
+    m->s.dirty = 1;
+    return update(m, function);
+}
+
+/* ------------------------------------------------------- getting and setting -- */
+
+/* The value references and the value count of a Float64 call; `time` (where the version has
+   it) only where `time_readable`. */
+static Status check_references(const Instance *m, const char *function, const unsigned vr[],
+                               size_t nvr, const void *values, size_t n_values,
+                               int time_readable)
+{
+    /* the highest value reference */
+    const unsigned last = fmi_version.has_time_variable ? TIME_VR : (unsigned)N_VARIABLES - 1;
+    size_t i;
+    if (n_values != nvr)
+        return error(m, "%s: nValues = %lu, but %lu value references were given (every "
+                        "variable of this FMU is a scalar)",
+                     function, (unsigned long)n_values, (unsigned long)nvr);
+    if (nvr == 0) return OK;
+    REQUIRE_POINTER(vr, function, "the value-reference array");
+    REQUIRE_POINTER(values, function, "the value array");
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] == TIME_VR && fmi_version.has_time_variable) {
+            if (time_readable) continue;
+            return error(m, "%s: value reference %u is the independent variable 'time', "
+                            "which cannot be used here",
+                         function, vr[i]);
+        }
+        if (vr[i] >= N_VARIABLES)
+            return error(m, "%s: unknown value reference %u (this FMU has 0..%u)", function,
+                         vr[i], last);
+    }
+    return OK;
+}
+
+Status get_reals(Instance *m, const char *function, const unsigned vr[], size_t nvr,
+                 double values[], size_t n_values)
+{
+    size_t i;
+    if (check_references(m, function, vr, nvr, values, n_values, 1) != OK) return Error;
+    if (m->s.state != ErrorState && update(m, function) != OK) return Error;
+    for (i = 0; i < nvr; i++)
+        values[i] = vr[i] == TIME_VR ? m->s.time : *variable_value(&m->s.v, vr[i]);
+    return OK;
+}
+
+/* Which variables may be set in the instance's state (FMI 2.0 section 2.2.7, FMI 3.0 2.3). */
+static Status check_settable(const Instance *m, const char *function, unsigned vr)
+{
+    const VariableInfo *info = &model_variables[vr];
+    const char *fmi = fmi_version.prefix;
+    int before_init = m->s.state & fmi_version.before_initialization;
+    if (info->kind == KIND_INPUT) return OK;
+    if ((info->kind == KIND_PARAMETER || info->kind == KIND_STATE) && before_init) return OK;
+    if (info->kind == KIND_PARAMETER)
+        return error(m, "%s: parameter '%s' is fixed: set it before %sExitInitializationMode",
+                     function, info->name, fmi);
+    if (info->kind == KIND_STATE)
+        return error(m, "%s: state '%s' can only be set before %sExitInitializationMode "
+                        "(Model Exchange: %sSetContinuousStates)",
+                     function, info->name, fmi, fmi);
+    return error(m, "%s: %s '%s' (value reference %u) is computed by the FMU and cannot be set",
+                 function, variable_kind_name(info->kind), info->name, vr);
+}
+
+Status set_reals(Instance *m, const char *function, const unsigned vr[], size_t nvr,
+                 const double values[], size_t n_values)
+{
+    size_t i;
+    if (check_references(m, function, vr, nvr, values, n_values, 0) != OK) return Error;
+    for (i = 0; i < nvr; i++) {
+        if (check_settable(m, function, vr[i]) != OK) return Error;
+        if (!isfinite(values[i]))
+            return error(m, "%s: value of %s '%s' is %s", function,
+                         variable_kind_name(model_variables[vr[i]].kind),
+                         model_variables[vr[i]].name, isnan(values[i]) ? "NaN" : "infinite");
+    }
+    for (i = 0; i < nvr; i++) *variable_value(&m->s.v, vr[i]) = values[i];
+    if (nvr > 0) m->s.dirty = 1;
+    return OK;
+}
+
+/* ---------------------------------------------------------------- FMU states -- */
+
+/* A serialized FMU state is this header, then the Snapshot's bytes. */
+typedef struct {
+    unsigned magic; /* fmi_version.serial_magic */
+    unsigned size;  /* sizeof(Snapshot) */
+    char token[64]; /* MODEL_GUID */
+} SerialHeader;
+
+#define SERIAL_SIZE (sizeof(SerialHeader) + sizeof(Snapshot))
+
+/* The memory of FMU state `state`, new if it is NULL. */
+static Snapshot *snapshot_memory(const Instance *m, void *state)
+{
+    return state != NULL ? (Snapshot *)state
+                         : (Snapshot *)fmi_version.allocate(m, sizeof(Snapshot));
+}
+
+Status get_fmu_state(Instance *m, const char *function, void **state)
+{
+    Snapshot *snapshot;
+    REQUIRE_POINTER(state, function, fmi_version.state_argument);
+    snapshot = snapshot_memory(m, *state);
+    if (snapshot == NULL) return error(m, "%s: out of memory", function);
+    *snapshot = m->s;
+    *state = snapshot;
+    return OK;
+}
+
+Status set_fmu_state(Instance *m, const char *function, const void *state)
+{
+    REQUIRE_POINTER(state, function, fmi_version.state_argument);
+    m->s = *(const Snapshot *)state;
+    m->last_successful_time = m->s.time;
+    return OK;
+}
+
+Status free_fmu_state(Instance *m, const char *function, void **state)
+{
+    REQUIRE_POINTER(state, function, fmi_version.state_argument);
+    fmi_version.release(m, *state);
+    *state = NULL;
+    return OK;
+}
+
+Status serialized_size(const Instance *m, const char *function, const void *state,
+                       size_t *size)
+{
+    REQUIRE_POINTER(state, function, fmi_version.state_argument);
+    REQUIRE_POINTER(size, function, "size");
+    *size = SERIAL_SIZE;
+    return OK;
+}
+
+Status serialize_state(const Instance *m, const char *function, const void *state,
+                       void *bytes, size_t size)
+{
+    SerialHeader header;
+    REQUIRE_POINTER(state, function, fmi_version.state_argument);
+    REQUIRE_POINTER(bytes, function, "serializedState");
+    if (size < SERIAL_SIZE)
+        return error(m, "%s: buffer of %lu bytes is too small (%lu needed)", function,
+                     (unsigned long)size, (unsigned long)SERIAL_SIZE);
+    memset(&header, 0, sizeof header);
+    header.magic = fmi_version.serial_magic;
+    header.size = (unsigned)sizeof(Snapshot);
+    snprintf(header.token, sizeof header.token, "%s", MODEL_GUID);
+    memcpy(bytes, &header, sizeof header);
+    memcpy((char *)bytes + sizeof header, state, sizeof(Snapshot));
+    return OK;
+}
+
+Status deserialize_state(Instance *m, const char *function, const void *bytes, size_t size,
+                         void **state)
+{
+    SerialHeader header;
+    Snapshot *snapshot;
+    REQUIRE_POINTER(bytes, function, "serializedState");
+    REQUIRE_POINTER(state, function, fmi_version.state_argument);
+    if (size != SERIAL_SIZE)
+        return error(m, "%s: %lu bytes given, a state of this FMU has %lu", function,
+                     (unsigned long)size, (unsigned long)SERIAL_SIZE);
+    memcpy(&header, bytes, sizeof header);
+    if (header.magic != fmi_version.serial_magic || header.size != sizeof(Snapshot) ||
+        strncmp(header.token, MODEL_GUID, sizeof header.token) != 0)
+        return error(m, "%s: the bytes are not a state of this FMU", function);
+    snapshot = snapshot_memory(m, *state);
+    if (snapshot == NULL) return error(m, "%s: out of memory", function);
+    memcpy(snapshot, (const char *)bytes + sizeof header, sizeof(Snapshot));
+    *state = snapshot;
+    return OK;
+}
+
+/* ---------------------------------------------------- directional derivatives -- */
+
+Status directional_derivative(const Instance *m, const char *function, const unsigned unknown[],
+                              size_t n_unknown, double sensitivity[], size_t n_sensitivity,
+                              const unsigned known[], size_t n_known, const double seed[],
+                              size_t n_seed)
+{
+    size_t i;
+    int bad;
+    if (check_references(m, function, unknown, n_unknown, sensitivity, n_sensitivity, 0) !=
+            OK ||
+        check_references(m, function, known, n_known, seed, n_seed, 0) != OK)
+        return Error;
+    for (i = 0; i < n_known; i++) {
+        VariableKind kind = model_variables[known[i]].kind;
+        if (variable_is_computed(kind))
+            return error(m, "%s: known '%s' is a %s, not a state, input or parameter", function,
+                         model_variables[known[i]].name, variable_kind_name(kind));
+        if (!isfinite(seed[i]))
+            return error(m, "%s: %s[%lu] is not finite", function, fmi_version.seed_argument,
+                         (unsigned long)i);
+    }
+    bad = central_difference(&m->s.v, m->s.time, known, n_known, seed, unknown, n_unknown,
+                             sensitivity);
+    if (bad >= 0)
+        return error(m, "%s: %s '%s' is not finite near the point (t = %.17g)", function,
+                     variable_kind_name(model_variables[bad].kind), model_variables[bad].name,
+                     m->s.time);
+    return OK;
+}
+
+/* ------------------------------------------------------------- Model Exchange -- */
+
+Status set_time(Instance *m, const char *function, double time)
+{
+    if (!isfinite(time)) return error(m, "%s: time is not finite", function);
+    m->s.time = time;
+    m->s.dirty = 1;
+    return OK;
+}
+
+/* An array of the continuous states (or their derivatives or nominals) with its length. */
+static Status check_nx(const Instance *m, const char *function, const void *array, size_t nx)
+{
+    if (nx != N_STATES)
+        return error(m, "%s: %s = %lu, but this FMU has %d continuous states", function,
+                     fmi_version.n_states_argument, (unsigned long)nx, N_STATES);
+    if (nx > 0 && array == NULL) return error(m, "%s: the array is NULL", function);
+    return OK;
+}
+
+Status set_continuous_states(Instance *m, const char *function, const double x[], size_t nx)
+{
+    size_t i;
+    if (check_nx(m, function, x, nx) != OK) return Error;
+    for (i = 0; i < nx; i++) {
+        if (!isfinite(x[i]))
+            return error(m, "%s: state '%s' is %s", function,
+                         model_variables[model_states[i]].name, isnan(x[i]) ? "NaN" : "infinite");
+    }
+    for (i = 0; i < nx; i++) *variable_value(&m->s.v, model_states[i]) = x[i];
+    m->s.dirty = 1;
+    return OK;
+}
+
+Status get_derivatives(Instance *m, const char *function, double derivatives[], size_t nx)
+{
+    size_t i;
+    if (check_nx(m, function, derivatives, nx) != OK) return Error;
+    if (m->s.state != ErrorState && update(m, function) != OK) {
+        m->s.state = ErrorState;
+        return Error;
+    }
+    for (i = 0; i < nx; i++) derivatives[i] = *variable_value(&m->s.v, model_derivatives[i]);
+    return OK;
+}
+
+Status get_continuous_states(Instance *m, const char *function, double x[], size_t nx)
+{
+    size_t i;
+    if (check_nx(m, function, x, nx) != OK) return Error;
+    for (i = 0; i < nx; i++) x[i] = *variable_value(&m->s.v, model_states[i]);
+    return OK;
+}
+
+Status get_nominals(const Instance *m, const char *function, double nominals[], size_t nx)
+{
+    size_t i;
+    if (check_nx(m, function, nominals, nx) != OK) return Error;
+    for (i = 0; i < nx; i++) nominals[i] = 1.0;
+    return OK;
+}
+
+Status no_event_indicators(const Instance *m, const char *function, size_t n)
+{
+    if (n != 0)
+        return error(m, "%s: %s = %lu, but this FMU has no event indicators", function,
+                     fmi_version.n_indicators_argument, (unsigned long)n);
+    return OK;
+}
+
+/* --------------------------------------------------------------- Co-Simulation -- */
+
+Status no_output_derivatives(const Instance *m, const char *function, size_t nvr)
+{
+    if (nvr == 0) return OK;
+    return error(m, "%s: this FMU provides no output derivatives (maxOutputDerivativeOrder = 0)",
+                 function);
+}
+
+Status do_step(Instance *m, const char *function, double t0, double h)
+{
+    double dt, tolerance;
+    long n, k;
+    if (!isfinite(t0) || !isfinite(h)) return error(m, "%s: non-finite time or step", function);
+    if (h < 0.0) return error(m, "%s: communicationStepSize %g is negative", function, h);
+    tolerance = 1e-9 * fmax(1.0, fabs(m->s.time));
+    if (fabs(t0 - m->s.time) > tolerance)
+        return error(m, "%s: currentCommunicationPoint %.17g does not match the FMU's time "
+                        "%.17g (the previous step ended there)",
+                     function, t0, m->s.time);
+    n = (long)ceil(h / m->s.v.solver_step * (1.0 - 1e-12));
+    if (n < 1) n = 1;
+    dt = h / (double)n;
+    for (k = 0; k < n; k++) {
+        if (integrate(m, t0 + (double)k * dt, dt, function) != OK) {
+            m->s.state = ErrorState;
+            return Error;
+        }
+    }
+    m->s.time = t0 + h;
+    m->s.dirty = 1;
+    if (update(m, function) != OK) {
+        m->s.state = ErrorState;
+        return Error;
+    }
+    m->last_successful_time = m->s.time;
+    return OK;
 }
