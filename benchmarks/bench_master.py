@@ -14,15 +14,15 @@ each figure is the median over the repeats, and so is each ratio (of the per-rep
 ``simulate_fmu`` is timed twice: stepping only, and with an input table (so that it also sets
 the FMU's inputs at every step, as the closed loop does). A third reference is the *floor*: the
 same closed loop written out by hand as one Python function over the same ctypes calls (no
-blocks, no master), what any Python master must pay at least; the master's own overhead is
-the difference.
+blocks, no master): what a Python loop over this ctypes layer pays at least. The master's own
+overhead (blocks, graph, recording) is the difference.
 
 The target, "the closed loop costs at most half of ``simulate_fmu``'s step", is held against
 the open loop that does the same FMU work per step: ``simulate_fmu`` driving the FMU's input
 from a table (set the input, step, record the outputs), as the closed loop sets its input,
 steps and records. Stepping an undriven plant, ``simulate_fmu`` does less than that; the ratio
-against it is printed too, beside the floor's, which shows how much of it any Python loop over
-ctypes must pay.
+against it is printed too, beside the floor's, which shows how much of it the FMU calls and
+the arithmetic alone cost.
 
 Run: ``python benchmarks/bench_master.py [--steps N] [--repeats R]``. Target: ratio <= 0.5.
 """
