@@ -12,7 +12,14 @@ from fmi_pd.design.boxes import parameter_box
 from fmi_pd.design.fmu_plant import fmu_plant
 from fmi_pd.errors import InputError
 from fmi_pd.mapping import mapping_from_table
-from robot_reference import DEFAULT_PARAMS, coriolis_torques, gravity_torques, inertia_matrix
+from robot_reference import (
+    DEFAULT_PARAMS,
+    coriolis_torques,
+    gravity_torques,
+    inertia_matrix,
+    jacobian,
+    pose,
+)
 
 THIRD_PARTY = SHARED / "third_party_fmus"
 
@@ -46,6 +53,81 @@ def test_robot_probe_matches_the_independent_dynamics(plant_fmus):
         assert plant.f(0.0, beta, dbeta, np.zeros(0), p) == pytest.approx(
             np.linalg.solve(M, drift), rel=1e-9, abs=1e-10)
     plant.close()
+
+
+def test_workspace_probe_finds_the_states_by_newton(plant_fmus):
+    """y, dy are the pose and its rate (outputs, not states): Newton finds the joint states,
+    F = J M^-1, the Jacobian outputs are J(beta) there, and the gravity compensation adds
+    F ug (ug: the FMU's holding torques)."""
+    J_NAMES = tuple(f"J{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3))
+    table = {"fmu": "Planar3Robot", "u": ["u1", "u2", "u3"], "y": ["y1", "y2", "y3"],
+             "dy": ["dy1", "dy2", "dy3"], "uncertain": {"p1": [0.0, 1.0], "p2": [0.0, 0.1]}}
+    plant = fmu_plant(plant_fmus["Planar3Robot"], mapping_from_table(table))
+    compensated = fmu_plant(plant_fmus["Planar3Robot"], mapping_from_table(table),
+                            compensation=("ug1", "ug2", "ug3"))
+    assert not plant._direct and plant._directional
+    rng = np.random.default_rng(7)
+    start = np.array([np.pi / 3, -np.pi / 2, -np.pi / 4])  # the FMU's start pose
+    for p in [*plant.box.vertices(), plant.box.center]:
+        params = {**DEFAULT_PARAMS, "p1": p[0], "p2": p[1]}
+        beta, dbeta = start + rng.uniform(-0.2, 0.2, 3), rng.uniform(-1, 1, 3)
+        J = jacobian(beta, params)
+        y, dy = pose(beta, params), J @ dbeta
+        F = plant.F(0.0, y, dy, p)
+        assert F == pytest.approx(J @ np.linalg.inv(inertia_matrix(beta, params)),
+                                  rel=1e-7, abs=1e-9)
+        assert plant.outputs_at(0.0, y, dy, p, J_NAMES).reshape(3, 3) == pytest.approx(
+            J, rel=1e-10, abs=1e-12)
+        f = plant.f(0.0, y, dy, np.zeros(0), p)
+        assert compensated.f(0.0, y, dy, np.zeros(0), p) == pytest.approx(
+            f + F @ gravity_torques(beta, params), rel=1e-7, abs=1e-9)
+    plant.close()
+    compensated.close()
+
+
+def test_instances_are_pooled_and_reconfigured(plant_fmus):
+    """More parameter points than the pool holds: the least recently used instance is reset
+    with new parameters, and gives what a fresh one gives."""
+    mapping = mapping_from_table({"fmu": "AGV", "u": ["u"], "d": ["d"], "y": ["y"], "dy": ["dy"],
+                                  "uncertain": {"M": [0.5, 1.5], "K": [0.5, 3.5]}})
+    disturbance = parameter_box({"d": (-1, 1)})
+    plant = fmu_plant(plant_fmus["AGV"], mapping, disturbance=disturbance)
+    points = np.column_stack([np.linspace(0.5, 1.5, 40), np.linspace(3.5, 0.5, 40)])
+    y, dy, d = np.array([0.3]), np.array([-0.4]), np.array([0.2])
+    first = [plant.f(0.0, y, dy, d, p) for p in points]
+    assert len(plant._instances) < len(points)  # reused
+    again = [plant.f(0.0, y, dy, d, p) for p in points[::-1]]
+    fresh = fmu_plant(plant_fmus["AGV"], mapping, disturbance=disturbance)
+    for p, f1, f2 in zip(points, first, again[::-1]):
+        expected = (0.2 - p[1] * -0.4 - p[0] * 5.0 * math.sin(0.3)) / p[0]
+        assert f1[0] == pytest.approx(expected, rel=1e-12)
+        assert f2[0] == f1[0] == fresh.f(0.0, y, dy, d, p)[0]
+        assert plant.F(0.0, y, dy, p)[0, 0] == pytest.approx(1 / p[0], rel=1e-9)
+    plant.close()
+    fresh.close()
+
+
+def test_close_frees_everything_and_leaves_no_files(plant_fmus, tmp_path, monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where the FMU is unzipped
+    mapping = mapping_from_table({"fmu": "AGV", "u": ["u"], "y": ["y"], "dy": ["dy"],
+                                  "uncertain": {"M": [0.5, 1.5]}})
+    plant = fmu_plant(plant_fmus["AGV"], mapping)
+    plant.F(0.0, np.zeros(1), np.zeros(1), np.array([1.0]))
+    plant.F(0.0, np.zeros(1), np.zeros(1), np.array([0.7]))
+    instances = [inst.fmu for inst in plant._instances.values()]
+    assert len(instances) == 2 and all(fmu.alive for fmu in instances)
+    assert plant.binary.unzip_dir.is_dir() and list(tmp_path.iterdir())
+    plant.close()
+    assert not any(fmu.alive for fmu in instances)
+    assert list(tmp_path.iterdir()) == []
+    plant.close()  # idempotent
+    # a refused mapping unzips nothing that stays behind either
+    with pytest.raises(InputError, match="continuous states"):
+        fmu_plant(plant_fmus["AGVDCMotor"], mapping_from_table(
+            {"fmu": "AGVDCMotor", "u": ["v"], "y": ["y"], "dy": ["dy"]}))
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_time_varying_plant_sees_the_time(plant_fmus):

@@ -32,7 +32,7 @@ from fmi_pd.errors import InputError
 
 __all__ = ["PlantMapping", "mapping_from_table", "check_mapping", "propose_mapping"]
 
-_REAL = {"Real", "Float64", "Float32"}
+_REAL = {"Real", "Float64"}  # FMI 2.0 Real, FMI 3.0 Float64: what the master and probing read
 # inputs that by their name are disturbances (d of eq. 1, an operator's force Fe of eq. 74)
 _DISTURBANCE = re.compile(r"d\d*|dist\w*|disturbance\w*|Fe\d*|F_e\d*")
 _KEYS = {"fmu", "interface", "u", "d", "y", "dy", "jacobian", "gravity", "uncertain",
@@ -141,7 +141,8 @@ def check_mapping(mapping: PlantMapping, md: ModelDescription) -> None:
             raise InputError(f"{where} {key}: {md.modelName} has no variable {name!r}")
         variable = by_name[name]
         if variable.type not in _REAL:
-            raise InputError(f"{where} {key}: {name!r} is {variable.type}, a Real is needed")
+            raise InputError(f"{where} {key}: {name!r} is {variable.type}, a Real (FMI 2.0) "
+                             f"or Float64 (FMI 3.0) is needed")
         return variable
 
     for key in ("u", "d"):

@@ -7,21 +7,24 @@ control input nudged, read how ``dy`` responds, and restore the state:
 ``F[:, j] ~ (dy(h; u + e_j) - dy(h; u)) / h``. The positivity condition (eq. 2) is then
 checked at those points only: the result is an *estimate* along the run, never a guarantee
 for the box (and no majorant, hence no Theorem 2 bound, can be built from it).
+
+The FMU is driven through the package's ctypes layer (:class:`~fmi_pd.cosim.fmi2.FMU2Binary`,
+or :class:`~fmi_pd.cosim.fmi3.FMU3Binary` for FMI 3.0), loaded once for every parameter point
+and replayed with value buffers prepared once per run.
 """
 
 from __future__ import annotations
 
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
-from fmpy import read_model_description
-from fmpy.fmi2 import FMU2Slave
 
+from fmi_pd.cosim.fmi2 import FMU2Binary
+from fmi_pd.cosim.fmi3 import FMU3Binary
 from fmi_pd.errors import InputError
-from fmi_pd.fmufile import extract_fmu
+from fmi_pd.fmufile import inspect_fmu
 from fmi_pd.mapping import PlantMapping
 
 __all__ = ["EstimatedPositivity", "estimate_positivity"]
@@ -39,46 +42,51 @@ class EstimatedPositivity:
     guarantee: str = "estimated"
 
 
-def _replay(fmu_dir: Path, md, mapping: PlantMapping, parameters: Mapping[str, float],
-            times: np.ndarray, inputs: np.ndarray, samples: set[int], G: np.ndarray,
+def _replay(binary: FMU2Binary | FMU3Binary, mapping: PlantMapping,
+            parameters: Mapping[str, float], times: np.ndarray, inputs: np.ndarray,
+            samples: set[int], G: np.ndarray,
             h_probe: float) -> list[tuple[float, np.ndarray, np.ndarray, float]]:
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    u_vr = [vr[n] for n in mapping.u]
-    y_vr, dy_vr = [vr[n] for n in mapping.y], [vr[n] for n in mapping.dy]
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(fmu_dir),
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="estimate")
-    fmu.instantiate()
+    """Replay the run in a new CS instance with `parameters`; ``(t, y, dy, lambda_min)`` at
+    the `samples` (indices into `times`)."""
+    fmu = binary.instantiate("CS", "estimate")
+    u, y, dy = (fmu.real_values(names) for names in (mapping.u, mapping.y, mapping.dy))
     points = []
     try:
-        fmu.setupExperiment(startTime=float(times[0]))
-        fmu.enterInitializationMode()
+        fmu.setup_experiment(float(times[0]))
+        fmu.enter_initialization_mode()
         if parameters:
-            fmu.setReal([vr[n] for n in parameters], list(parameters.values()))
-        fmu.exitInitializationMode()
+            fmu.set_real(dict(parameters))
+        fmu.exit_initialization_mode()
         for n in range(len(times) - 1):
             t, step = float(times[n]), float(times[n + 1] - times[n])
-            u = inputs[n]
+            u_n = inputs[n]
             if n in samples:
-                state = fmu.getFMUstate()
-                dy0 = np.array(fmu.getReal(dy_vr))
-                y0 = np.array(fmu.getReal(y_vr))
+                state = fmu.get_fmu_state()
+                dy.get()
+                dy0 = dy.array.copy()
+                y.get()
+                y0 = y.array.copy()
                 responses = []
-                for du in [np.zeros(len(u)), *np.eye(len(u))]:
-                    fmu.setFMUstate(state)
-                    fmu.setReal(u_vr, list(u + du))
-                    fmu.doStep(t, h_probe)
-                    responses.append(np.array(fmu.getReal(dy_vr)))
-                fmu.setFMUstate(state)
-                fmu.freeFMUstate(state)
+                for du in [np.zeros(len(u_n)), *np.eye(len(u_n))]:
+                    fmu.set_fmu_state(state)
+                    u.array[:] = u_n + du
+                    u.set()
+                    fmu.do_step(t, h_probe)
+                    dy.get()
+                    responses.append(dy.array.copy())
+                fmu.set_fmu_state(state)
+                fmu.free_fmu_state(state)
                 F = np.column_stack([(r - responses[0]) / h_probe for r in responses[1:]])
                 H = F @ G
                 points.append((t, y0, dy0, float(np.linalg.eigvalsh(H + H.T)[0])))
-            fmu.setReal(u_vr, list(u))
-            fmu.doStep(t, step)
+            u.array[:] = u_n
+            u.set()
+            fmu.do_step(t, step)
     finally:
-        fmu.terminate()
-        fmu.freeInstance()
-        fmu.freeLibrary()
+        try:
+            fmu.terminate()
+        finally:
+            fmu.free()
     return points
 
 
@@ -105,24 +113,22 @@ def estimate_positivity(fmu: str | Path, mapping: PlantMapping, G: np.ndarray,
     h_probe : float
         Length of the probing step.
     """
-    md = read_model_description(str(fmu))
-    if md.coSimulation is None or not md.coSimulation.canGetAndSetFMUstate:
-        raise InputError(f"{fmu}: estimating F needs a Co-Simulation FMU that can save and "
-                         f"restore its state (canGetAndSetFMUstate)")
-    G = np.atleast_2d(np.asarray(G, dtype=float))
-    samples = set(np.linspace(0, len(times) - 2, n_samples).astype(int).tolist())
-    unzipped = extract_fmu(fmu)
-    try:
+    loader = FMU3Binary if inspect_fmu(fmu).fmi_version.startswith("3.") else FMU2Binary
+    with loader(fmu) as binary:  # unzipped and loaded once for every parameter point
+        md = binary.model_description
+        if md.coSimulation is None or not md.coSimulation.canGetAndSetFMUstate:
+            raise InputError(f"{fmu}: estimating F needs a Co-Simulation FMU that can save and "
+                             f"restore its state (canGetAndSetFMUstate)")
+        G = np.atleast_2d(np.asarray(G, dtype=float))
+        samples = set(np.linspace(0, len(times) - 2, n_samples).astype(int).tolist())
         worst, count = None, 0
         for point in parameter_points:
             values = {**mapping.parameters, **point}
-            for t, y, dy, lam in _replay(unzipped, md, mapping, values, times, inputs, samples,
-                                         G, h_probe):
+            for t, y, dy, lam in _replay(binary, mapping, values, times, inputs, samples, G,
+                                         h_probe):
                 count += 1
                 if worst is None or lam < worst[0]:
                     worst = (lam, {"t": t, "y": y.tolist(), "dy": dy.tolist(), "p": dict(point)})
-    finally:
-        shutil.rmtree(unzipped, ignore_errors=True)
     lam, where = worst
     return EstimatedPositivity(lambda_min=lam, margin=lam - 2.0, satisfied=lam >= 2.0,
                                worst_point=where, n_points=count)

@@ -8,29 +8,34 @@ of ``ddy`` along ``u_j`` where the FMU provides directional derivatives, else ``
 ``ddy`` is affine in ``u`` and warns when it is not.
 
 Parameters are fixed in FMI 2.0: each distinct ``p`` gets its own instance (reset and
-re-initialised when the cache of instances is full).
+re-initialised when the pool of instances is full).
 
-FMI 3.0 FMUs are probed the same way, through fmpy's ``FMU3Model`` (Float64 variables).
+The FMU is driven through the package's own ctypes layer, :class:`~fmi_pd.cosim.fmi2.FMU2Binary`
+or, for FMI 3.0 (Float64 variables), :class:`~fmi_pd.cosim.fmi3.FMU3Binary`: one code path for
+both versions. The design evaluates ``F`` and ``f`` at hundreds of thousands of points, each a
+few dozen FMU calls (a Newton iteration on the outputs, directional derivatives), so the
+binary is unzipped and loaded once per plant, and every call passes value references and
+values prepared once per instance (:meth:`~fmi_pd.cosim.fmi2.FMU2Instance.real_values`),
+without building Python lists.
 """
 
 from __future__ import annotations
 
 import ctypes
-import shutil
 import warnings
 from collections import OrderedDict
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from fmpy import read_model_description
-from fmpy.fmi2 import FMU2Model
-from fmpy.fmi3 import FMU3Model
 
-from fmi_pd.cosim.fmi3 import provides_directional_derivatives
+from fmi_pd.cosim.fmi2 import FMU2Binary, FMU2Instance
+from fmi_pd.cosim.fmi3 import FMU3Binary, FMU3Instance, provides_directional_derivatives
+from fmi_pd.cosim.fmi_common import ValuesBuffer
 from fmi_pd.design.boxes import ParameterBox, empty_box, parameter_box
 from fmi_pd.design.plant import Plant
 from fmi_pd.errors import InputError
-from fmi_pd.fmufile import extract_fmu, inspect_fmu
+from fmi_pd.fmufile import FmuArchive, inspect_fmu
 from fmi_pd.mapping import PlantMapping, check_mapping
 
 __all__ = ["FmuPlant", "fmu_plant"]
@@ -38,47 +43,62 @@ __all__ = ["FmuPlant", "fmu_plant"]
 _MAX_INSTANCES = 16
 
 
-class _FMU3Probe(FMU3Model):
-    """fmpy's FMI 3.0 Model Exchange FMU under the FMI 2.0 names that the probing calls."""
+class _Jacobian:
+    """Memory that directional derivatives write a Jacobian into, one column per call.
 
-    _start_time = 0.0
+    The matrix is column-major so that each column is contiguous: the ctypes array of column
+    ``j`` is a view of it, and the FMU writes its results in place (no copy per column).
+    """
 
-    def setupExperiment(self, startTime=0.0):  # noqa: N802, N803 - fmpy's FMI 2.0 names
-        self._start_time = startTime  # FMI 3.0 passes it to fmi3EnterInitializationMode
+    __slots__ = ("matrix", "columns")
 
-    def enterInitializationMode(self):  # noqa: N802
-        super().enterInitializationMode(startTime=self._start_time)
-
-    def newDiscreteStates(self):  # noqa: N802
-        return self.updateDiscreteStates()  # [0]: discreteStatesNeedUpdate
-
-    def setReal(self, vr, values):  # noqa: N802
-        self.setFloat64(vr, values)
-
-    def getReal(self, vr):  # noqa: N802
-        return self.getFloat64(vr)
-
-    def getDerivatives(self, derivatives, n):  # noqa: N802
-        return self.getContinuousStateDerivatives(derivatives, n)
+    def __init__(self, n_unknowns: int, n_knowns: int) -> None:
+        self.matrix = np.zeros((n_unknowns, n_knowns), order="F")
+        self.columns = [(ctypes.c_double * n_unknowns).from_buffer(self.matrix[:, j])
+                        for j in range(n_knowns)]
 
 
 class _Instance:
     """One ME instance, initialised with fixed parameter values, in continuous-time mode.
 
-    Loading an FMU instance is slow (fmpy binds every function); changing its parameters
-    is not: :meth:`configure` resets it and initialises it again with new values.
+    Making an instance prepares every buffer the probes pass to the FMU (states, derivatives,
+    inputs, outputs, the value references of the directional derivatives); changing its
+    parameters is cheap: :meth:`configure` resets it and initialises it again with new values.
+
+    Attributes
+    ----------
+    fmu : FMU2Instance or FMU3Instance
+    x, dx : ctypes arrays of c_double
+        The continuous states (the start point of the next Newton iteration) and their
+        derivatives; :attr:`x_array` and :attr:`dx_array` are numpy views of the same memory.
     """
 
-    def __init__(self, plant: FmuPlant, p: tuple[float, ...]) -> None:
-        md = plant.md
-        model = _FMU3Probe if md.fmiVersion.startswith("3.") else FMU2Model
+    def __init__(self, plant: FmuPlant, p: tuple[float, ...], name: str) -> None:
         self.plant = plant
-        self.fmu = model(guid=md.guid, unzipDirectory=str(plant.unzipped),
-                         modelIdentifier=md.modelExchange.modelIdentifier,
-                         instanceName=f"probe{len(plant._instances)}")
-        self.fmu.instantiate()
-        self.x = (ctypes.c_double * plant.nx)()
-        self.dx = (ctypes.c_double * plant.nx)()
+        fmu: FMU2Instance | FMU3Instance = plant.binary.instantiate("ME", name)
+        self.fmu = fmu
+        mapping, nx = plant.mapping, plant.nx
+        self.x, self.dx = (ctypes.c_double * nx)(), (ctypes.c_double * nx)()
+        self.x_array = np.ctypeslib.as_array(self.x)
+        self.dx_array = np.ctypeslib.as_array(self.dx)
+        self.u = fmu.real_values(mapping.u)
+        self.d = fmu.real_values(mapping.d)
+        self.z = fmu.real_values((*mapping.y, *mapping.dy))  # the outputs Newton matches
+        self.compensation = fmu.real_values(plant._compensation)
+        self.parameters = fmu.real_values(plant._parameter_names)
+        # Directional derivatives: one known at a time, seed 1 (a column of the Jacobian).
+        self.states = [fmu.real_values([state]) for state in plant._state_names]
+        self.inputs = [fmu.real_values([u]) for u in mapping.u]
+        self.derivatives = fmu.real_values(plant._derivative_names)
+        self.seed = (ctypes.c_double * 1)(1.0)
+        self.jacobians = {self.z: _Jacobian(self.z.n, nx),
+                          self.derivatives: _Jacobian(nx, mapping.r)}
+        # d(y, dy)/dx where it was last computed: (the states as bytes, the context, the
+        # matrix). The context counts the changes of time and d (and of the parameters), so
+        # that a matrix is known to belong to the current one (FmuPlant._output_jacobian).
+        self.map_at: tuple[bytes, int, np.ndarray] | None = None
+        self.context, self.context_key = 0, None
+        self.outputs: dict[tuple[str, ...], ValuesBuffer] = {}  # for FmuPlant.outputs_at
         self._initialised = False
         self.configure(p)
 
@@ -87,33 +107,67 @@ class _Instance:
         plant, fmu = self.plant, self.fmu
         if self._initialised:
             fmu.reset()
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        values = {**plant.mapping.parameters, **dict(zip(plant.box.names, p))}
-        if values:
-            fmu.setReal([plant.vr[n] for n in values], list(values.values()))
-        fmu.exitInitializationMode()
-        info = fmu.newDiscreteStates()
-        while info[0]:  # newDiscreteStatesNeeded
-            info = fmu.newDiscreteStates()
-        fmu.enterContinuousTimeMode()
-        fmu.getContinuousStates(self.x, plant.nx)  # Newton starts from the FMU's start states
+        fmu.setup_experiment(0.0)
+        fmu.enter_initialization_mode()
+        if self.parameters.n:
+            values = {**plant.mapping.parameters, **dict(zip(plant.box.names, p))}
+            self.parameters.array[:] = [values[name] for name in self.parameters.names]
+            self.parameters.set()
+        fmu.exit_initialization_mode()
+        info = fmu.new_discrete_states()
+        while info.newDiscreteStatesNeeded:
+            info = fmu.new_discrete_states()
+        fmu.enter_continuous_time_mode()
+        self.x_array[:] = fmu.get_continuous_states()  # Newton starts from the start states
+        self.map_at, self.context_key = None, None  # new parameters: nothing computed holds
+        self.context += 1
         self._initialised = True
 
+    def output_values(self, names: tuple[str, ...]) -> ValuesBuffer:
+        """The prepared buffer of the variables `names` (made on first use)."""
+        buffer = self.outputs.get(names)
+        if buffer is None:
+            buffer = self.outputs[names] = self.fmu.real_values(names)
+        return buffer
+
     def close(self) -> None:
-        self.fmu.terminate()
-        self.fmu.freeInstance()
+        """Terminate and free the FMU instance."""
+        try:
+            self.fmu.terminate()
+        finally:
+            self.fmu.free()
 
 
 class FmuPlant(Plant):
-    """eq. 1 of a Model Exchange FMU, for the design code. Use :func:`fmu_plant`."""
+    """eq. 1 of a Model Exchange FMU, for the design code. Use :func:`fmu_plant`.
+
+    Attributes
+    ----------
+    binary : FMU2Binary or FMU3Binary
+        The unzipped FMU and its loaded library, shared by every instance; :meth:`close`
+        frees them.
+    md : fmpy.model_description.ModelDescription
+        The FMU's model description.
+    """
 
     def __init__(self, fmu: str | Path, mapping: PlantMapping,
                  disturbance: ParameterBox | None = None,
                  compensation: tuple[str, ...] = ()) -> None:
+        self._instances: OrderedDict[tuple[float, ...], _Instance] = OrderedDict()
         archive = inspect_fmu(fmu)
         archive.require_binary("ModelExchange")
-        self.md = read_model_description(str(fmu))
+        loader = FMU3Binary if archive.fmi_version.startswith("3.") else FMU2Binary
+        self.binary: FMU2Binary | FMU3Binary = loader(fmu)  # unzipped once, for every instance
+        try:
+            self._describe(fmu, archive, mapping, disturbance, tuple(compensation))
+        except BaseException:
+            self.binary.close()
+            raise
+
+    def _describe(self, fmu: str | Path, archive: FmuArchive, mapping: PlantMapping,
+                  disturbance: ParameterBox | None, compensation: tuple[str, ...]) -> None:
+        """Check `mapping` against the model description and keep what the probes need."""
+        self.md = self.binary.model_description
         check_mapping(mapping, self.md)
         self.mapping = mapping
         self.name = self.md.modelName
@@ -128,56 +182,64 @@ class FmuPlant(Plant):
         if self.nx != 2 * self.m:
             raise InputError(f"{fmu}: {self.nx} continuous states, but eq. 1 with m = {self.m} "
                              f"outputs needs 2m = {2 * self.m} (y and dy): F and f cannot be probed")
-        self._state_vr = [d.variable.derivative.valueReference for d in self.md.derivatives]
-        self._der_vr = [d.variable.valueReference for d in self.md.derivatives]
-        index = {d.variable.derivative.name: i for i, d in enumerate(self.md.derivatives)}
+        self._state_names = [d.variable.derivative.name for d in self.md.derivatives]
+        self._derivative_names = [d.variable.name for d in self.md.derivatives]
+        index = {name: i for i, name in enumerate(self._state_names)}
         # y and dy are states (our plants) or outputs of the states (e.g. phiA = phi_rel + phi0)
         self._direct = all(n in index for n in (*mapping.y, *mapping.dy))
         if self._direct:
             self._y_index = [index[n] for n in mapping.y]
             self._dy_index = [index[n] for n in mapping.dy]
-        self._z_vr = [self.vr[n] for n in (*mapping.y, *mapping.dy)]
-        self._u_vr = [self.vr[n] for n in mapping.u]
-        self._d_vr = [self.vr[n] for n in mapping.d]
+            self._z_index = self._y_index + self._dy_index
+            self._dy_rows = np.eye(self.nx)[self._dy_index]  # d dy / d x
         self._directional = bool(self.md.modelExchange.providesDirectionalDerivative) or (
             self.md.fmiVersion.startswith("3.")
             and provides_directional_derivatives(archive, "ModelExchange"))
         if compensation and len(compensation) != self.r:
             raise InputError(f"{mapping.where}: {len(compensation)} compensation outputs for "
                              f"r = {self.r} inputs")
-        self._compensation_vr = [self.vr[n] for n in compensation]
-        self.unzipped = extract_fmu(fmu)
-        self._instances: OrderedDict[tuple[float, ...], _Instance] = OrderedDict()
+        self._compensation = compensation
+        # the parameters each instance sets: the run's values, then the box (in dict order)
+        self._parameter_names = list({**mapping.parameters, **dict.fromkeys(self.box.names)})
+        self._u_zero = np.zeros(self.r)
+        self._u_unit = np.eye(self.r)
+        self.unzipped = self.binary.unzip_dir
         self._affinity_checked = False
         self._last: tuple | None = None
         self._linear_map: np.ndarray | None = None  # d(y, dy)/dx when it is constant
         self._map_tested = False
-        self._map_at: tuple | None = None  # (point, d(y, dy)/dx there) for a nonlinear map
 
     # -- instances -------------------------------------------------------------------
     @staticmethod
     def _key(p: np.ndarray) -> tuple[float, ...]:
-        return tuple(float(v) for v in np.atleast_1d(p))
+        return tuple(np.asarray(p, dtype=float).ravel().tolist())
 
     def _instance(self, p: np.ndarray) -> _Instance:
         key = self._key(p)
-        if key in self._instances:
+        instance = self._instances.get(key)
+        if instance is not None:
             self._instances.move_to_end(key)
-            return self._instances[key]
+            return instance
         if len(self._instances) >= _MAX_INSTANCES:  # reuse the least recently used one
             _, instance = self._instances.popitem(last=False)
             instance.configure(key)
         else:
-            instance = _Instance(self, key)
+            instance = _Instance(self, key, f"probe{len(self._instances)}")
         self._instances[key] = instance
         return instance
 
     def close(self) -> None:
-        """Free every FMU instance and the extracted files."""
-        for instance in self._instances.values():
-            instance.close()
-        self._instances.clear()
-        shutil.rmtree(self.unzipped, ignore_errors=True)
+        """Free every FMU instance, unload the library and remove the extracted files.
+
+        Idempotent; the plant cannot probe afterwards.
+        """
+        try:
+            while self._instances:
+                self._instances.popitem(last=False)[1].close()
+        finally:
+            binary = getattr(self, "binary", None)
+            if binary is not None:
+                binary.close()
 
     def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
         try:
@@ -186,110 +248,153 @@ class FmuPlant(Plant):
             pass
 
     # -- probing ---------------------------------------------------------------------
-    def _jacobian(self, inst: _Instance, unknowns: list[int], knowns: list[int]) -> np.ndarray:
-        """d unknowns / d knowns at the instance's current point."""
-        if self._directional:
-            return np.column_stack([inst.fmu.getDirectionalDerivative(unknowns, [k], [1.0])
-                                    for k in knowns])
-        base = np.array(inst.fmu.getReal(unknowns))
-        columns = []
-        for k in knowns:  # forward differences; only knowns that may be set here are states
-            i = self._state_vr.index(k)
-            step = 1e-7 * max(1.0, abs(inst.x[i]))
-            inst.x[i] += step
-            inst.fmu.setContinuousStates(inst.x, self.nx)
-            columns.append((np.array(inst.fmu.getReal(unknowns)) - base) / step)
-            inst.x[i] -= step
-            inst.fmu.setContinuousStates(inst.x, self.nx)
-        return np.column_stack(columns)
+    def _directional_jacobian(self, inst: _Instance, unknowns: ValuesBuffer,
+                              knowns: Sequence[ValuesBuffer]) -> np.ndarray:
+        """d unknowns / d knowns at the instance's point: one directional derivative per
+        known (a one-variable buffer), seed 1, written straight into the instance's
+        workspace for `unknowns`; returned as a new (row-major) array."""
+        work = inst.jacobians[unknowns]
+        directional_derivative, seed = inst.fmu.directional_derivative, inst.seed
+        for known, column in zip(knowns, work.columns):
+            directional_derivative(unknowns, known, seed, column)
+        return np.array(work.matrix, order="C")
 
-    def _output_jacobian(self, inst: _Instance) -> np.ndarray:
+    def _state_jacobian(self, inst: _Instance) -> np.ndarray:
+        """d(y, dy)/dx at the instance's current point: directional derivatives, else
+        forward differences in the states."""
+        if self._directional:
+            return self._directional_jacobian(inst, inst.z, inst.states)
+        fmu, z, x = inst.fmu, inst.z, inst.x_array
+        z.get()
+        base = z.array.copy()
+        jacobian = np.empty((z.n, self.nx))
+        for i in range(self.nx):
+            step = 1e-7 * max(1.0, abs(float(x[i])))
+            x[i] += step
+            fmu.set_continuous_states(inst.x)
+            z.get()
+            jacobian[:, i] = (z.array - base) / step
+            x[i] -= step
+            fmu.set_continuous_states(inst.x)
+        return jacobian
+
+    def _output_jacobian(self, inst: _Instance, steer: bool = False) -> np.ndarray:
         """d(y, dy)/dx at the current point; computed once when the map is linear.
 
         Outputs of third-party FMUs are often the states up to sign and offset (phiA =
         phi_rel + phi0): then the Jacobian is the same everywhere, which the first call
         tests at a second, shifted point.
+
+        Otherwise each instance keeps the last one it computed, with the states and the
+        context (time, disturbance) it was computed at. It is reused at the same states in the
+        same context (Newton's last step, ``ddy`` and ``F`` share it) and, with `steer`, at the
+        same states in any context: a Newton step only needs a Jacobian to steer by, and a
+        probe's Newton iteration starts where the instance's previous probe ended, whose
+        Jacobian is at hand (``ddy`` and ``F`` themselves always use one of their own context).
         """
         if self._linear_map is not None:
             return self._linear_map
-        point = (id(inst), tuple(inst.x))
-        if self._map_at is not None and self._map_at[0] == point:
-            return self._map_at[1]  # the same point: Newton's last step, ddy and F share it
-        C = self._jacobian(inst, self._z_vr, self._state_vr)
-        self._map_at = (point, C)
-        if self._linear_map is None and not self._map_tested:
+        point = inst.x_array.tobytes()
+        known = inst.map_at
+        if known is not None and known[0] == point and (steer or known[1] == inst.context):
+            return known[2]
+        C = self._state_jacobian(inst)
+        inst.map_at = (point, inst.context, C)
+        if not self._map_tested:
             self._map_tested = True
-            saved = [inst.x[i] for i in range(self.nx)]
-            for i in range(self.nx):
-                inst.x[i] = saved[i] + 0.37 * (i + 1)
-            inst.fmu.setContinuousStates(inst.x, self.nx)
-            shifted = self._jacobian(inst, self._z_vr, self._state_vr)
-            for i in range(self.nx):
-                inst.x[i] = saved[i]
-            inst.fmu.setContinuousStates(inst.x, self.nx)
+            x = inst.x_array
+            saved = x.copy()
+            x[:] = saved + 0.37 * np.arange(1, self.nx + 1)
+            inst.fmu.set_continuous_states(inst.x)
+            shifted = self._state_jacobian(inst)
+            x[:] = saved
+            inst.fmu.set_continuous_states(inst.x)
             if np.allclose(C, shifted, rtol=1e-10, atol=1e-12):
                 self._linear_map = C
         return C
 
     def _set_point(self, inst: _Instance, y, dy) -> None:
         """Set the states so that the mapped outputs are (y, dy): directly, or by Newton."""
+        fmu, x = inst.fmu, inst.x_array
         if self._direct:
-            for i, value in zip((*self._y_index, *self._dy_index), (*y, *dy)):
-                inst.x[i] = value
-            inst.fmu.setContinuousStates(inst.x, self.nx)
+            x[self._z_index] = np.concatenate([y, dy])
+            fmu.set_continuous_states(inst.x)
             return
         target = np.concatenate([y, dy]).astype(float)
+        tolerance = 1e-12 * (1.0 + np.abs(target).max())
+        z = inst.z
         for _ in range(20):
-            inst.fmu.setContinuousStates(inst.x, self.nx)
-            residual = target - np.array(inst.fmu.getReal(self._z_vr))
-            if np.max(np.abs(residual)) <= 1e-12 * (1.0 + np.max(np.abs(target))):
+            fmu.set_continuous_states(inst.x)
+            z.get()
+            residual = target - z.array
+            if np.abs(residual).max() <= tolerance:
                 return
             try:
-                step = np.linalg.solve(self._output_jacobian(inst), residual)
+                step = np.linalg.solve(self._output_jacobian(inst, steer=True), residual)
             except np.linalg.LinAlgError:
                 raise InputError(f"{self.name}: the outputs y, dy do not determine the states "
                                  f"near y = {y}, dy = {dy} (singular d(y, dy)/dx)") from None
-            for i in range(self.nx):
-                inst.x[i] += step[i]
+            x += step
         raise InputError(f"{self.name}: no states give y = {y}, dy = {dy} (Newton did not converge)")
 
-    def _ddy(self, inst: _Instance, t: float, y, dy, d, u) -> np.ndarray:
-        fmu = inst.fmu
-        fmu.setTime(float(t))
-        if self._d_vr:
-            fmu.setReal(self._d_vr, [float(v) for v in d])
-        fmu.setReal(self._u_vr, [float(v) for v in u])
+    def _place(self, inst: _Instance, t: float, y, dy, d, u) -> None:
+        """Put the instance at time `t`, inputs `d`, `u` and the states of outputs (y, dy)."""
+        t = float(t)
+        inst.fmu.set_time(t)
+        if inst.d.n:
+            inst.d.array[:] = d
+            inst.d.set()
+        context = (t, inst.d.array.tobytes())
+        if context != inst.context_key:
+            inst.context_key = context
+            inst.context += 1
+        inst.u.array[:] = u
+        inst.u.set()
         self._set_point(inst, y, dy)
-        fmu.getDerivatives(inst.dx, self.nx)
-        dx = np.ctypeslib.as_array(inst.dx).copy()
-        if self._direct:
-            return dx[self._dy_index]
-        return self._output_jacobian(inst)[self.m:] @ dx
 
-    def _probe(self, t, y, dy, d, p) -> tuple[np.ndarray, np.ndarray]:
-        inst = self._instance(p)
-        zero = np.zeros(self.r)
+    def _ddy(self, inst: _Instance, t: float, y, dy, d, u) -> np.ndarray:
+        self._place(inst, t, y, dy, d, u)
+        inst.fmu.get_derivatives(inst.dx)
+        if self._direct:
+            return inst.dx_array[self._dy_index]  # a copy (index list)
+        return self._output_jacobian(inst)[self.m:] @ inst.dx_array
+
+    def _probe(self, inst: _Instance, t, y, dy, d) -> tuple[np.ndarray, np.ndarray]:
+        """``(F, f)`` at a point, with the instance of its parameters (``f`` uncompensated).
+
+        Called straight from the public methods, so that the affinity warning points at
+        their caller (``stacklevel``).
+        """
+        zero = self._u_zero
         f = self._ddy(inst, t, y, dy, d, zero)
         F = np.empty((self.m, self.r))
         if self._directional:
             # d ddy / d u_j = (d dy / d x) (d x' / d u_j): exact for an input-affine plant
-            dx_du = self._jacobian(inst, self._der_vr, self._u_vr)
-            dz_dx = (np.eye(self.nx)[self._dy_index] if self._direct
-                     else self._output_jacobian(inst)[self.m:])
+            dx_du = self._directional_jacobian(inst, inst.derivatives, inst.inputs)
+            dz_dx = self._dy_rows if self._direct else self._output_jacobian(inst)[self.m:]
             F[:] = dz_dx @ dx_du
         else:
             for j in range(self.r):
-                F[:, j] = self._ddy(inst, t, y, dy, d, np.eye(self.r)[j]) - f
+                F[:, j] = self._ddy(inst, t, y, dy, d, self._u_unit[j]) - f
         if not self._affinity_checked:
             self._affinity_checked = True
             for j in range(self.r):
-                twice = self._ddy(inst, t, y, dy, d, 2.0 * np.eye(self.r)[j]) - f
+                twice = self._ddy(inst, t, y, dy, d, 2.0 * self._u_unit[j]) - f
                 if not np.allclose(twice, 2.0 * F[:, j], rtol=1e-6, atol=1e-9):
                     warnings.warn(f"{self.name}: ddy is not affine in {self.mapping.u[j]!r} "
                                   f"(eq. 1 assumes y'' = F u + f); F is its local slope at u = 0",
                                   stacklevel=3)
             self._ddy(inst, t, y, dy, d, zero)
         return F, f
+
+    def _compensated(self, inst: _Instance, F: np.ndarray, f: np.ndarray) -> np.ndarray:
+        """f, plus F u_c when the controller adds plant outputs u_c (gravity, law 70); the
+        instance is still at the probed point."""
+        if not self._compensation:
+            return f
+        values = inst.compensation
+        values.get()
+        return f + F @ values.array
 
     # The design code asks F_many and f_many at the same points one after the other: one
     # probe gives both, so the last batch is kept.
@@ -301,8 +406,9 @@ class FmuPlant(Plant):
         F = np.zeros((len(t), self.m, self.r))
         f = np.zeros((len(t), self.m))
         for i in range(len(t)):  # compensate right after each probe, at its point
-            probe = self._probe(t[i], y[i], dy[i], d[i], p[i])
-            F[i], f[i] = probe[0], self._compensated(probe, p[i])
+            inst = self._instance(p[i])
+            F_i, f_i = self._probe(inst, t[i], y[i], dy[i], d[i])
+            F[i], f[i] = F_i, self._compensated(inst, F_i, f_i)
         self._last = (key, (F, f))
         return F, f
 
@@ -318,26 +424,26 @@ class FmuPlant(Plant):
 
     def outputs_at(self, t: float, y: np.ndarray, dy: np.ndarray, p: np.ndarray,
                    names: tuple[str, ...]) -> np.ndarray:
-        """The FMU's variables `names` at the point ``(t, y, dy)`` with parameters `p`."""
+        """The FMU's variables `names` at the point ``(t, y, dy)`` with parameters `p`.
+
+        The inputs are ``u = 0`` and ``d`` at the centre of its box. Only the outputs are
+        read: ``ddy`` is not needed here, so neither the derivatives nor ``d(y, dy)/dx`` at
+        the point are computed.
+        """
         inst = self._instance(p)
         d = self.disturbance.center if self.disturbance.mu else np.zeros(0)
-        self._ddy(inst, t, y, dy, d, np.zeros(self.r))
-        return np.array(inst.fmu.getReal([self.vr[n] for n in names]))
+        self._place(inst, t, y, dy, d, self._u_zero)
+        values = inst.output_values(tuple(names))
+        values.get()
+        return values.array.copy()
 
     def F(self, t: float, y: np.ndarray, dy: np.ndarray, p: np.ndarray) -> np.ndarray:
         d = self.disturbance.center if self.disturbance.mu else np.zeros(0)
-        return self._probe(t, y, dy, d, p)[0]
+        return self._probe(self._instance(p), t, y, dy, d)[0]
 
     def f(self, t: float, y: np.ndarray, dy: np.ndarray, d: np.ndarray, p: np.ndarray) -> np.ndarray:
-        return self._compensated(self._probe(t, y, dy, d, p), p)
-
-    def _compensated(self, probe: tuple[np.ndarray, np.ndarray], p: np.ndarray) -> np.ndarray:
-        """f, plus F u_c when the controller adds plant outputs u_c (gravity, law 70)."""
-        F, f = probe
-        if not self._compensation_vr:
-            return f
-        instance = self._instances[self._key(p)]  # still at the probed point
-        return f + F @ np.array(instance.fmu.getReal(self._compensation_vr))
+        inst = self._instance(p)
+        return self._compensated(inst, *self._probe(inst, t, y, dy, d))
 
 
 def fmu_plant(fmu: str | Path, mapping: PlantMapping,
@@ -357,5 +463,11 @@ def fmu_plant(fmu: str | Path, mapping: PlantMapping,
     compensation : tuple of str, optional
         FMU outputs added to ``u`` by the controller (``u_c``, e.g. the robot's gravity
         torques ``ug1..3``, law 70): ``f`` then includes ``F u_c``.
+
+    Returns
+    -------
+    FmuPlant
+        Call :meth:`FmuPlant.close` when done: it frees the instances, the loaded library
+        and the unzipped files.
     """
     return FmuPlant(fmu, mapping, disturbance, compensation)
