@@ -8,6 +8,7 @@ import shutil
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from fmi_pd.cli import main
@@ -115,6 +116,42 @@ def test_expected_violation_passes(tmp_path):
     text = path.read_text().replace('after = 1.0', 'after = 1.0\nexpect = "violate"')
     scenario = load_scenario(_write(tmp_path, text))
     assert run_scenario(scenario).passed
+
+
+def _settles(tmp_path, threshold: float, bound: float) -> Path:
+    """The AGV scenario with a second check: |e| below `threshold` for good by `bound` s."""
+    text = _agv(tmp_path).read_text() + (
+        f'\n[[check]]\nname = "settles"\nsignal = "pd.e"\nkind = "settles"\n'
+        f'threshold = {threshold}\nbound = {bound}\n')
+    return _write(tmp_path, text, "settles.toml")
+
+
+def test_settles_check_reports_the_settling_time(tmp_path):
+    """The settling time against one computed from the result's columns by hand."""
+    run = run_scenario(load_scenario(_settles(tmp_path, 0.05, 2.0)))
+    outcome = run.checks[1]
+    time, e = np.asarray(run.result["time"]), np.abs(np.asarray(run.result["pd.e"]))
+    late = [i for i in range(len(e)) if all(e[i:] < 0.05)][0]
+    assert outcome.value == time[late] and outcome.kind == "settles"
+    assert outcome.passed == (time[late] <= 2.0)
+    assert f"for good from t = {time[late]:.4g}" in outcome.describe()
+
+
+def test_settles_check_fails_when_the_level_is_never_kept(tmp_path, capsys):
+    path = _settles(tmp_path, 1e-9, 2.9)
+    assert main(["check", str(path), "--workers", "1"]) == 1
+    assert "FAIL settles: below 1e-09 for good not within the run" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("extra, message", [
+    ('kind = "settles"\nbound = 1.0', "missing key 'threshold'"),
+    ('kind = "settles"\nthreshold = 0.1\nbound = "theorem2.e"', "a time in seconds"),
+    ('threshold = 0.1\nbound = 1.0', "'threshold' is only for checks of kind"),
+])
+def test_settles_check_malformed(tmp_path, capsys, extra, message):
+    text = _agv(tmp_path).read_text() + f'\n[[check]]\nsignal = "pd.e"\n{extra}\n'
+    assert main(["check", str(_write(tmp_path, text, "bad.toml"))]) == 2
+    assert message in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("edit, message", [

@@ -34,7 +34,8 @@ from fmi_pd.fmubuild import builtin_fmu, builtin_models
 from fmi_pd.scenario import Check, ReferenceSpec, Scenario, load_scenario
 
 __all__ = ["RunResult", "CheckOutcome", "run_scenario", "run_box", "build_loop",
-           "plant_fmu_path", "scenario_fmu", "make_reference", "evaluate_checks", "signal_norm"]
+           "plant_fmu_path", "scenario_fmu", "make_reference", "evaluate_checks", "settling_time",
+           "signal_norm"]
 
 
 @dataclass(frozen=True)
@@ -48,12 +49,18 @@ class CheckOutcome:
     expect: str
     passed: bool
     time: float  # where the value occurred
+    threshold: float | None = None  # settles: the level
 
     def describe(self) -> str:
         verdict = "PASS" if self.passed else "FAIL"
+        expected = "" if self.expect == "hold" else " (expected to be violated)"
+        if self.kind == "settles":
+            when = f"from t = {self.value:.4g}" if math.isfinite(self.value) else \
+                "not within the run"
+            return (f"{verdict} {self.name}: below {self.threshold:.4g} for good {when}; "
+                    f"needs from t <= {self.bound:.4g}{expected}")
         relation = {"max": "max", "final": "final", "diverges": "max"}[self.kind]
         want = "exceeds" if self.kind == "diverges" else "<="
-        expected = "" if self.expect == "hold" else " (expected to be violated)"
         return (f"{verdict} {self.name}: {relation} = {self.value:.4g} at t = {self.time:.4g}; "
                 f"needs {want} {self.bound:.4g}{expected}")
 
@@ -261,6 +268,20 @@ def signal_norm(result: np.ndarray, scenario: Scenario, signal: Sequence[str]) -
         return np.sqrt(sum(np.asarray(result[c], dtype=float) ** 2 for c in columns))
 
 
+def settling_time(time: np.ndarray, values: np.ndarray, threshold: float) -> float:
+    """The first grid time from which `values` stays below `threshold` to the end of the
+    run (``inf`` if the last value is not below it; NaN counts as not below).
+
+    >>> settling_time(np.array([0.0, 1.0, 2.0, 3.0]), np.array([5.0, 0.5, 2.0, 0.1]), 1.0)
+    3.0
+    """
+    above = np.nonzero(~(values < threshold))[0]
+    if len(above) == 0:
+        return float(time[0])
+    last = int(above[-1])
+    return float(time[last + 1]) if last + 1 < len(time) else math.inf
+
+
 def evaluate_checks(scenario: Scenario, result: np.ndarray, failed: bool,
                     bounds: Mapping[str, float]) -> tuple[CheckOutcome, ...]:
     """Hold `result` against the scenario's checks (``failed``: the run stopped early)."""
@@ -274,6 +295,9 @@ def evaluate_checks(scenario: Scenario, result: np.ndarray, failed: bool,
         bound = bounds[check.bound] if isinstance(check.bound, str) else float(check.bound)
         if check.kind == "final":
             value, at = float(values[-1]), float(times[-1])
+        elif check.kind == "settles":
+            value = settling_time(times, values, check.threshold)
+            at = value
         else:
             finite = np.where(np.isfinite(values), values, np.inf)
             i = int(np.argmax(finite)) if len(finite) else 0
@@ -284,7 +308,7 @@ def evaluate_checks(scenario: Scenario, result: np.ndarray, failed: bool,
             holds = not failed and value <= bound
         passed = holds if check.expect == "hold" else not holds
         outcomes.append(CheckOutcome(check.name, check.kind, value, bound, check.expect,
-                                     passed, at))
+                                     passed, at, check.threshold))
     return tuple(outcomes)
 
 

@@ -65,7 +65,10 @@ else:  # pragma: no cover
 __all__ = ["Scenario", "Check", "DesignSpec", "ReferenceSpec", "load_scenario",
            "scenario_from_dict", "CHECK_KINDS", "REFERENCE_KINDS", "DESIGN_FORMS"]
 
-CHECK_KINDS = ("max", "final", "diverges")
+#: ``max``: max over time <= bound; ``final``: the last value <= bound; ``diverges``: the max
+#: exceeds ``threshold`` (or the run stops); ``settles``: below ``threshold`` for good from a
+#: time <= bound [s] (a settling time, Remark 4).
+CHECK_KINDS = ("max", "final", "diverges", "settles")
 REFERENCE_KINDS = ("expression", "bessel", "spline", "constant")
 DESIGN_FORMS = ("identity", "diagonal", "jacobian_transpose", "jacobian_inverse", "constant",
                 "nominal_inverse", "pseudo_inverse")
@@ -130,6 +133,7 @@ class Check:
     bound: float | str | None = None
     after: float = 0.0
     expect: str = "hold"
+    threshold: float | None = None  # settles: the level to stay below
 
 
 @dataclass(frozen=True)
@@ -334,16 +338,28 @@ def _check(where: str, table: Mapping, index: int) -> Check:
     elif bound is not None:
         bound = _float(where, table, "bound")
     kind = _str(where, table, "kind", "max", CHECK_KINDS)
+    threshold = None
     if kind == "diverges":
         bound = _float(where, table, "threshold", 1e3, positive=True)
     elif bound is None:
         raise InputError(f"{where}: missing key 'bound'")
+    elif kind == "settles":
+        if "threshold" not in table:
+            raise InputError(f"{where}: missing key 'threshold' (the level the signal must "
+                             f"stay below, from a time <= 'bound' seconds)")
+        threshold = _float(where, table, "threshold", positive=True)
+        if isinstance(bound, str):
+            raise InputError(f"{where}: 'bound' of a settles check is a time in seconds")
+    elif "threshold" in table:
+        raise InputError(f"{where}: 'threshold' is only for checks of kind 'diverges' or "
+                         f"'settles'")
     signal = _strings(where, table, "signal")
     if not signal:
         raise InputError(f"{where}: missing key 'signal'")
     return Check(name=_str(where, table, "name", f"check {index + 1}"), signal=signal, kind=kind,
                  bound=bound, after=_float(where, table, "after", 0.0),
-                 expect=_str(where, table, "expect", "hold", ("hold", "violate")))
+                 expect=_str(where, table, "expect", "hold", ("hold", "violate")),
+                 threshold=threshold)
 
 
 def scenario_from_dict(data: Mapping, path: Path) -> Scenario:
