@@ -75,13 +75,9 @@ class PWM(Block):
         return 0.0 if delta < 0.0 else 1.0 if delta > 1.0 else delta
 
     def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
-        # Called at every step: written out for speed (no helper calls on the usual path).
+        # Called at every step: no helper calls on the usual path (j > 0).
         j = round((t - self._t0) * self._inv_h) % self._k  # the step's place in its period
-        if j:
-            delta = x[0]
-        else:
-            delta = (u[0] - self.u_min) / self._span
-            delta = 0.0 if delta < 0.0 else 1.0 if delta > 1.0 else delta
+        delta = x[0] if j else self.duty(u[0])
         high = delta * self._k - j  # the part of step j that is high
         if self.quantize:
             high = 1.0 if high >= 0.5 else 0.0
