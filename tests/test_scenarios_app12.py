@@ -17,7 +17,7 @@ import pytest
 from fmpy import read_model_description
 
 from fmi_pd.fmubuild import builtin_fmu
-from fmi_pd.run import make_reference, run_scenario
+from fmi_pd.run import make_reference, run_scenario, settling_time
 from fmi_pd.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -34,14 +34,6 @@ def _columns(result: np.ndarray, base: str, m: int) -> np.ndarray:
 
 def _norm(result: np.ndarray, base: str, m: int) -> np.ndarray:
     return np.linalg.norm(_columns(result, base, m), axis=1)
-
-
-def _stays_below(time: np.ndarray, values: np.ndarray, tol: float) -> float | None:
-    """First time from which `values` stays below `tol` up to the end (None: never)."""
-    above = np.nonzero(values >= tol)[0]
-    if len(above) == 0:
-        return float(time[0])
-    return float(time[above[-1] + 1]) if above[-1] + 1 < len(time) else None
 
 
 def _first_below(time: np.ndarray, values: np.ndarray, tol: float) -> float | None:
@@ -68,11 +60,11 @@ def test_app1_scheme_finds_the_root_of_table_1(row):
     time = np.asarray(result["time"])
     paper = math.hypot(scenario.paper_values["final:plant.c1"],
                        scenario.paper_values["final:plant.c2"])
-    settle, first, note = _stays_below(time, c, C_TOL), _first_below(time, c, C_TOL), ""
-    if settle is None:  # not settled within the paper's 1.2 s: run on to see when it does
+    settle, first, note = settling_time(time, c, C_TOL), _first_below(time, c, C_TOL), ""
+    if not math.isfinite(settle):  # not settled within the paper's 1.2 s: run on to see when it does
         longer = run_scenario(dataclasses.replace(scenario, stop_time=2.0)).result
         t_long, c_long = np.asarray(longer["time"]), _norm(longer, "plant.c", 2)
-        settle, first = _stays_below(t_long, c_long, C_TOL), _first_below(t_long, c_long, C_TOL)
+        settle, first = settling_time(t_long, c_long, C_TOL), _first_below(t_long, c_long, C_TOL)
         note = " (beyond 1.2 s: from a 2.0 s run)"
     v0 = _columns(result, "scheme.q", 2)[0]
     print(f"\nApp 1 v0 = [{v0[0]:g}, {v0[1]:g}]: v_hat = [{v_hat[0]:.15f}, {v_hat[1]:.15f}], "
@@ -188,7 +180,7 @@ def test_app2_left_extension_converges_from_far(app2_runs):
         app2_runs["scenario"].reference, 3)(0.0).r), g)[0]
     assert eps[0] > 1.0  # far: c(beta(0)) is more than 1 (m, rad) from y(0)
     assert np.min(np.abs(q[0] - beta0)) > 0.1
-    reached, first = _stays_below(time, eps, 1e-4), _first_below(time, eps, 1e-4)
+    reached, first = settling_time(time, eps, 1e-4), _first_below(time, eps, 1e-4)
     # against the exact-start run, shifted by the extension
     exact = app2_runs["exact"].result
     shift = int(round(T / left.step))
@@ -200,5 +192,5 @@ def test_app2_left_extension_converges_from_far(app2_runs):
           f"(the quintic join is faster than y(s t)); max |eps| after the extension "
           f"{eps[time >= T].max():.3e}; |beta - beta_exact| at the join {gap[0]:.2e} rad, "
           f"after 10 s more {gap[later].max():.1e} rad")
-    assert reached is not None and reached < T
+    assert reached < T
     assert gap[0] < 1e-3 and gap[later].max() < 1e-9
