@@ -3,16 +3,19 @@
 The two FMI versions differ in the names and signatures of their C functions, not in how this
 package drives them, so the version-independent parts live here:
 
-* :func:`status_name` and :func:`dlclose`;
+* :func:`status_name`, :func:`as_pointer` and :func:`dlclose`;
 * :class:`FMUBinaryBase`: unzip the FMU, load its shared library once and bind every function
   of a version's table (the per-step ones also without argument conversion, see
   :meth:`FMUBinaryBase.step_functions`), make instances, look value references up, clean up;
-* :class:`FMUInstanceBase`: the log the logger callback fills, status checks, optional calls;
+* :class:`FMUInstanceBase`: the log the logger callback fills, status checks, and the calls
+  whose C signatures are the same in both versions (life cycle, Model Exchange states, FMU
+  states), by the names the subclass gives (``c_names``);
 * :class:`ValuesBuffer`: value references and values prepared once for the per-step get/set.
 
 Each subclass in :mod:`.fmi2` and :mod:`.fmi3` names its functions, its status values and its
-error type as class attributes, and keeps every per-step call (``do_step``, ``get``, ``set``,
-...) itself, as a direct ctypes call on arrays made in advance.
+error type as class attributes, and defines the calls whose signatures differ (``do_step``,
+``get``, ``set``, ...). Every per-step call is a direct ctypes call, without argument
+conversion, on arguments made in advance.
 """
 
 from __future__ import annotations
