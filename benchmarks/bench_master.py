@@ -4,7 +4,7 @@ The closed loop is Example A6's: a reference, the PD law of eq. 18, a PWM modula
 DC motor driving the AGV (eqs. A9-A11), all with the same FMU and the same communication step
 as the open loop that ``fmpy.simulate_fmu`` runs (Co-Simulation, outputs recorded at every
 step in both). Two ways of having the motor: inside the ``AGVDCMotor`` FMU (the main number),
-or as the Python block :class:`~fmi_pd.cosim.actuators.DCMotor` driving the ``AGV`` FMU.
+or as the Python block :class:`~fmi_pd.blocks.actuators.DCMotor` driving the ``AGV`` FMU.
 
 The per-step cost is the slope of the wall time against the number of steps (runs of ``N``
 and ``2 N`` steps), so the set-up (unzip, load, instantiate) is left out of both. Every repeat
@@ -37,9 +37,10 @@ import time
 import numpy as np
 from fmpy import simulate_fmu
 
-from fmi_pd.cosim import PWM, DCMotor, Expression, FMUBlock, Loop, PDLaw
-from fmi_pd.cosim.fmi2 import FMU2Binary
-from fmi_pd.fmubuild import builtin_fmu
+from fmi_pd.blocks import PWM, DCMotor, Expression, PDLaw
+from fmi_pd.sim import FMUBlock, Loop
+from fmi_pd.fmi.fmi2 import FMU2Binary
+from fmi_pd.build import builtin_fmu
 
 STEP = 1e-3  # the AGVDCMotor model's own communication step
 

@@ -1,1 +1,1 @@
-"""C sources of the paper's plants and of the shared FMI framework (built by fmi_pd.fmubuild)."""
+"""C sources of the paper's plants and of the shared FMI framework (built by fmi_pd.build)."""

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from fmi_pd.fmubuild import build_fmu, builtin_models
+from fmi_pd.build import build_fmu, builtin_models
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 

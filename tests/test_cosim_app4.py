@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from fmi_pd.cosim import FMUBlock, Loop, PDLaw, PiecewiseLinear, ReferenceFilter
-from fmi_pd.fmubuild import builtin_fmu
+from fmi_pd.blocks import PDLaw, PiecewiseLinear, ReferenceFilter
+from fmi_pd.sim import FMUBlock, Loop
+from fmi_pd.build import builtin_fmu
 
 # A piecewise-linear r_tilde (Figure 36 shows its filtered version, not its breakpoints).
 TIMES = [0.0, 1.0, 3.0, 8.0, 12.0, 17.0, 20.0, 25.0]

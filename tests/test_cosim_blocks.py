@@ -8,12 +8,11 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from fmi_pd.cosim import (
+from fmi_pd.blocks import (
     PWM,
     Constant,
     Expression,
     FeedbackLinearizationLaw,
-    FMUBlock,
     FunctionGain,
     Impedance,
     InverseDynamicsPID,
@@ -21,7 +20,6 @@ from fmi_pd.cosim import (
     JacobianInverseGain,
     JacobianTransposeGain,
     LinearizingLaw,
-    Loop,
     ModelCompensation,
     OneStepMPC,
     PDLaw,
@@ -34,8 +32,9 @@ from fmi_pd.cosim import (
     UniformNoise,
     ZeroOrderHold,
 )
+from fmi_pd.sim import FMUBlock, Loop
 from fmi_pd.errors import InputError
-from fmi_pd.fmubuild import builtin_fmu, builtin_models
+from fmi_pd.build import builtin_fmu, builtin_models
 
 
 def bessel3(omega_b: float) -> tuple[float, float, float]:

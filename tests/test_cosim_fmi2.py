@@ -8,8 +8,8 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from fmi_pd.cosim.fmi2 import FMIError, FMU2Binary
-from fmi_pd.fmubuild import builtin_fmu
+from fmi_pd.fmi.fmi2 import FMIError, FMU2Binary
+from fmi_pd.build import builtin_fmu
 
 
 @pytest.fixture()

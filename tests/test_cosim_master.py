@@ -10,21 +10,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from fmi_pd.cosim import (
-    PWM,
-    AlgebraicLoopError,
-    Block,
-    Constant,
-    DCMotor,
-    Expression,
-    FMUBlock,
-    FunctionBlock,
-    Loop,
-    PDLaw,
-    SimulationError,
-)
+from fmi_pd.blocks import PWM, Constant, DCMotor, Expression, PDLaw
+from fmi_pd.sim import AlgebraicLoopError, Block, FMUBlock, FunctionBlock, Loop, SimulationError
 from fmi_pd.errors import InputError
-from fmi_pd.fmubuild import build_fmu, builtin_fmu
+from fmi_pd.build import build_fmu, builtin_fmu
 
 # The AGV of eq. A6 with its FMU's start values: M y'' + K y' + M g0 sin(y) = u + d.
 M, K, G0 = 1.0, 1.0, 5.0

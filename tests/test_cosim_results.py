@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 from fmpy.util import read_csv as fmpy_read_csv
 
-from fmi_pd.cosim import Expression, FMUBlock, Loop, PDLaw, read_csv, write_csv
-from fmi_pd.cosim.results import Recorder, result_dtype
-from fmi_pd.fmubuild import builtin_fmu
+from fmi_pd.blocks import Expression, PDLaw
+from fmi_pd.sim import FMUBlock, Loop, read_csv, write_csv
+from fmi_pd.sim.results import Recorder, result_dtype
+from fmi_pd.build import builtin_fmu
 
 
 def _result():

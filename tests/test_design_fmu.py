@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from fmi_pd.design import diagonal_form, identity_form, state_region, synthesize_gain
-from fmi_pd.design.fmu_plant import fmu_plant
-from fmi_pd.mapping import mapping_from_table
+from fmi_pd.plant.fmu_plant import fmu_plant
+from fmi_pd.plant.mapping import mapping_from_table
 
 ALL_CONFIGURATIONS = state_region(3, y=[(0.0, 0.0), (-np.pi, np.pi), (-np.pi, np.pi)])
 

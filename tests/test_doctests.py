@@ -15,9 +15,9 @@ _DATA = ("fmi_pd.plant_models", "fmi_pd.scenarios")
 MODULES = sorted(m.name for m in pkgutil.walk_packages(fmi_pd.__path__, "fmi_pd.")
                  if not m.name.startswith(_DATA) and not m.name.endswith("__main__"))
 # Modules whose examples are part of their documentation (a test that they have some).
-DOCUMENTED = ["fmi_pd.cosim.block", "fmi_pd.cosim.fmi2", "fmi_pd.cosim.master",
-              "fmi_pd.cosim.pd", "fmi_pd.design.majorant", "fmi_pd.design.positivity",
-              "fmi_pd.design.synthesis", "fmi_pd.expressions"]
+DOCUMENTED = ["fmi_pd.sim.block", "fmi_pd.fmi.fmi2", "fmi_pd.sim.loop",
+              "fmi_pd.blocks.pd", "fmi_pd.design.majorant", "fmi_pd.design.positivity",
+              "fmi_pd.design.synthesis", "fmi_pd.scenario.expressions"]
 
 
 @pytest.mark.parametrize("name", MODULES)

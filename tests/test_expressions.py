@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fmi_pd.errors import InputError
-from fmi_pd.expressions import parse_expression
+from fmi_pd.scenario.expressions import parse_expression
 
 
 @pytest.mark.parametrize("text, t, expected", [

@@ -16,8 +16,8 @@ from lxml import etree
 
 from fmi_pd.cli import main
 from fmi_pd.errors import InputError
-from fmi_pd.fmubuild import build_fmu, is_up_to_date, load_declaration, model_source_dir
-from fmi_pd.fmubuild.builder import fmu_guid, source_guid
+from fmi_pd.build import build_fmu, is_up_to_date, load_declaration, model_source_dir
+from fmi_pd.build.builder import fmu_guid, source_guid
 
 MODELS = ["AGV", "ScalarTV"]
 

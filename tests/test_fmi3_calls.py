@@ -26,7 +26,7 @@ from fmpy.fmi3 import (
     fmi3ValueReference,
 )
 
-from fmi_pd.fmubuild import build_fmu
+from fmi_pd.build import build_fmu
 from fmi_harness import open_fmu
 
 MODELS = ["AGV", "ScalarTV"]

@@ -15,14 +15,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fmi_pd.cosim import Expression, FMUBlock, Loop, PDLaw
-from fmi_pd.cosim.fmi2 import FMIError, FMU2Binary
-from fmi_pd.cosim.fmi3 import FMI3Error, FMU3Binary, FMU3Instance
+from fmi_pd.blocks import Expression, PDLaw
+from fmi_pd.sim import FMUBlock, Loop
+from fmi_pd.fmi.fmi2 import FMIError, FMU2Binary
+from fmi_pd.fmi.fmi3 import FMI3Error, FMU3Binary, FMU3Instance
 from fmi_pd.design.boxes import parameter_box
-from fmi_pd.design.fmu_plant import fmu_plant
+from fmi_pd.plant.fmu_plant import fmu_plant
 from fmi_pd.errors import InputError
-from fmi_pd.mapping import mapping_from_table
-from fmi_pd.run import run_scenario
+from fmi_pd.plant.mapping import mapping_from_table
+from fmi_pd.scenario.runs import run_scenario
 
 MODELS = ["AGV", "ScalarTV"]
 
@@ -32,7 +33,7 @@ def builds(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], Pa
     """(model, FMI version) -> FMU, each version in its own folder."""
     if shutil.which("cc") is None and shutil.which("gcc") is None:
         pytest.skip("no C compiler on this machine: the plant FMUs cannot be built")
-    from fmi_pd.fmubuild import build_fmu
+    from fmi_pd.build import build_fmu
 
     root = tmp_path_factory.mktemp("fmi3-import")
     return {(model, version): build_fmu(model, root / version, fmi_version=version)

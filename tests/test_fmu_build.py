@@ -14,7 +14,7 @@ from fmpy.validation import validate_fmu
 
 from fmi_pd.cli import main
 from fmi_pd.errors import CompilerNotFoundError, InputError
-from fmi_pd.fmubuild import build_fmu, builtin_models, load_declaration, model_source_dir
+from fmi_pd.build import build_fmu, builtin_models, load_declaration, model_source_dir
 
 PLANTS = ["AGV", "AGVDCMotor", "BJTBias", "Planar3Kinematics", "Planar3Robot", "ScalarTV"]
 
@@ -186,7 +186,7 @@ def test_cli_build_writes_every_plant(tmp_path, capsys):
 
 
 def test_on_demand_build_goes_to_the_cache(tmp_path, monkeypatch):
-    from fmi_pd.fmubuild import builtin_fmu
+    from fmi_pd.build import builtin_fmu
 
     monkeypatch.setenv("FMI_PD_CACHE", str(tmp_path))
     path = builtin_fmu("ScalarTV")

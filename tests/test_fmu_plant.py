@@ -9,9 +9,9 @@ import pytest
 
 from conftest import SHARED
 from fmi_pd.design.boxes import parameter_box
-from fmi_pd.design.fmu_plant import fmu_plant
+from fmi_pd.plant.fmu_plant import fmu_plant
 from fmi_pd.errors import InputError
-from fmi_pd.mapping import mapping_from_table
+from fmi_pd.plant.mapping import mapping_from_table
 from robot_reference import (
     DEFAULT_PARAMS,
     coriolis_torques,

@@ -11,7 +11,7 @@ import pytest
 from conftest import SHARED
 from fmi_pd.cli import main
 from fmi_pd.errors import InputError
-from fmi_pd.fmufile import extract_fmu, inspect_fmu
+from fmi_pd.fmi.archive import extract_fmu, inspect_fmu
 
 THIRD_PARTY = SHARED / "third_party_fmus"
 

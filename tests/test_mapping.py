@@ -10,7 +10,7 @@ from fmpy import read_model_description
 from conftest import SHARED
 from fmi_pd.cli import main
 from fmi_pd.errors import InputError
-from fmi_pd.mapping import check_mapping, mapping_from_table, propose_mapping
+from fmi_pd.plant.mapping import check_mapping, mapping_from_table, propose_mapping
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fmi_pd.reproduce import reproduce, shipped_scenarios
+from fmi_pd.scenario.reproduce import reproduce, shipped_scenarios
 
 SCENARIOS = {p.stem: p for p in shipped_scenarios()}
 

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from fmi_pd.cli import main
-from fmi_pd.fmubuild import build_fmu
-from fmi_pd.reproduce import shipped_scenarios
-from fmi_pd.run import run_box, run_scenario
-from fmi_pd.scenario import load_scenario
+from fmi_pd.build import build_fmu
+from fmi_pd.scenario.reproduce import shipped_scenarios
+from fmi_pd.scenario.runs import run_box, run_scenario
+from fmi_pd.scenario.format import load_scenario
 
 if sys.version_info >= (3, 11):
     import tomllib

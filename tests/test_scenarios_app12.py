@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from fmi_pd.fmubuild import builtin_fmu
-from fmi_pd.run import make_reference, run_scenario, settling_time
-from fmi_pd.scenario import load_scenario
+from fmi_pd.build import builtin_fmu
+from fmi_pd.scenario.runs import make_reference, run_scenario, settling_time
+from fmi_pd.scenario.format import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 

@@ -20,7 +20,7 @@ What holds here (the issue's "What must hold" for App 3):
   (computed from the FMU), the joints stay in it and the workspace error is small.
 * B1 / B2: the end effector yields to the operator's force as a spring-damper / a damper.
 
-The scenarios' ``theorem2`` checks need the design. ``fmi_pd.scenario_design.design_scenario``
+The scenarios' ``theorem2`` checks need the design. ``fmi_pd.scenario.design_step.design_scenario``
 probes the FMU at the scenario's 512 samples and 50 rho values, minutes per scenario; A1's
 bounds are computed here with the same design core (``majorant_curve`` on the FMU-probed plant)
 on a short grid, the other runs drop their ``theorem2`` checks (``fmi-pd check`` holds them)
@@ -39,9 +39,9 @@ import pytest
 
 import robot_reference as rr
 from fmi_pd.design import majorant_curve, tracking_bounds
-from fmi_pd.design.fmu_plant import fmu_plant
-from fmi_pd.run import RunResult, make_reference, plant_fmu_path, run_box, run_scenario
-from fmi_pd.scenario import Scenario, load_scenario
+from fmi_pd.plant.fmu_plant import fmu_plant
+from fmi_pd.scenario.runs import RunResult, make_reference, plant_fmu_path, run_box, run_scenario
+from fmi_pd.scenario.format import Scenario, load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 NAMES = ("app3_a1", "app3_a2", "app3_a3", "app3_a3_a5", "app3_a3_noise", "app3_a4", "app3_a5",

@@ -1,8 +1,8 @@
 """The shipped scenarios of Application 4 (app4_a{5,10,20}) and Appendix A (exA1-exA6).
 
-Each test runs scenario files through :func:`fmi_pd.run.run_scenario` and holds what the
+Each test runs scenario files through :func:`fmi_pd.scenario.runs.run_scenario` and holds what the
 paper claims against numbers computed here (eigenvalues from :mod:`fmi_pd.design.linear`,
-impulse-response norms, the design of :mod:`fmi_pd.scenario_design`); the only numbers typed
+impulse-response norms, the design of :mod:`fmi_pd.scenario.design_step`); the only numbers typed
 in are the paper's, as expected values. Where the paper's claim does not hold as printed the
 test asserts what is computed and says so.
 """
@@ -27,9 +27,9 @@ from fmi_pd.design.linear import (
     spectral_abscissa,
 )
 from fmi_pd.design.linearizing import remark5_constants
-from fmi_pd.expressions import parse_expression
-from fmi_pd.run import RunResult, run_scenario
-from fmi_pd.scenario import Scenario, load_scenario
+from fmi_pd.scenario.expressions import parse_expression
+from fmi_pd.scenario.runs import RunResult, run_scenario
+from fmi_pd.scenario.format import Scenario, load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
@@ -102,7 +102,7 @@ def test_app4_error_ratios_near_4_and_16():
 
 @pytest.mark.slow  # three majorants of eq. 51 along the 20 s reference: ~12 s each
 def test_app4_within_theorem2_bounds():
-    from fmi_pd.scenario_design import design_scenario
+    from fmi_pd.scenario.design_step import design_scenario
 
     rho1 = {}
     for a in (5, 10, 20):
@@ -244,7 +244,7 @@ def test_exA4_mpc_is_very_sensitive_to_velocity_noise():
     assert a["saturated samples"] == 0 and b["saturated samples"] > 0.1
     # Why: u_k = (r_{k+1} - C A_d x_k) / (C B_d) weighs the measured velocity by
     # (C A_d)_2 / (C B_d) ~ 2 / T; a velocity error of 0.1 moves u by about 2 (of the +-5).
-    from fmi_pd.cosim import OneStepMPC
+    from fmi_pd.blocks import OneStepMPC
 
     mpc = OneStepMPC(T=0.1, reference=math.sin)
     print(f"  du/d(dy) of the law: {mpc.CAd[1] / mpc.CBd:.2f}")
@@ -256,7 +256,7 @@ def test_exA4_mpc_is_very_sensitive_to_velocity_noise():
 @pytest.fixture(scope="module")
 def a6_design():
     """The [design] of exA6 (the same table as exA6_t01): g_min, rho1 and Theorem 2's bounds."""
-    from fmi_pd.scenario_design import design_scenario
+    from fmi_pd.scenario.design_step import design_scenario
 
     assert scenario("exA6").design == scenario("exA6_t01").design
     return design_scenario(SCENARIOS / "exA6.toml")

@@ -15,7 +15,7 @@ import pytest
 
 from conftest import SHARED
 from fmi_pd.cli import main
-from fmi_pd.scenario_design import design_scenario
+from fmi_pd.scenario.design_step import design_scenario
 
 HERE = Path(__file__).resolve().parent
 THIRD_PARTY = SHARED / "third_party_fmus"

@@ -16,7 +16,7 @@ __all__ = ["main"]
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from fmi_pd.fmubuild import build_fmu, builtin_models, is_up_to_date
+    from fmi_pd.build import build_fmu, builtin_models, is_up_to_date
 
     for model in args.models or builtin_models():
         fresh = not args.force and is_up_to_date(model, args.out, args.fmi_version)
@@ -26,15 +26,17 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
-    from fmi_pd.fmuinfo import describe_fmu
+    from fmi_pd.build import resolve_fmu
+    from fmi_pd.fmi import describe_fmu
 
-    print(describe_fmu(args.fmu))
+    print(describe_fmu(resolve_fmu(args.fmu)))
     return 0
 
 
 def _cmd_map(args: argparse.Namespace) -> int:
-    from fmi_pd.fmuinfo import read_description, resolve_fmu
-    from fmi_pd.mapping import propose_mapping
+    from fmi_pd.build import resolve_fmu
+    from fmi_pd.fmi import read_description
+    from fmi_pd.plant.mapping import propose_mapping
 
     path = resolve_fmu(args.fmu)
     print(propose_mapping(read_description(path), args.fmu), end="")
@@ -45,7 +47,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     import json
 
     from fmi_pd.plots import plot_majorant
-    from fmi_pd.scenario_design import design_scenario
+    from fmi_pd.scenario.design_step import design_scenario
 
     report = design_scenario(args.scenario)
     if args.json:
@@ -63,11 +65,11 @@ def _cmd_design(args: argparse.Namespace) -> int:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from fmi_pd.cosim.results import write_csv
+    from fmi_pd.sim.results import write_csv
     from fmi_pd.plots import plot_run
-    from fmi_pd.run import run_scenario
-    from fmi_pd.scenario import load_scenario
-    from fmi_pd.scenario_design import design_scenario
+    from fmi_pd.scenario.runs import run_scenario
+    from fmi_pd.scenario.format import load_scenario
+    from fmi_pd.scenario.design_step import design_scenario
 
     scenario = load_scenario(args.scenario)
     design = design_scenario(scenario) if scenario.design is not None and any(
@@ -91,11 +93,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from fmi_pd.junit import write_junit
+    from fmi_pd.scenario.junit import write_junit
     from fmi_pd.progress import Progress
-    from fmi_pd.run import run_box
-    from fmi_pd.scenario import load_scenario
-    from fmi_pd.scenario_design import design_scenario
+    from fmi_pd.scenario.runs import run_box
+    from fmi_pd.scenario.format import load_scenario
+    from fmi_pd.scenario.design_step import design_scenario
 
     scenario = load_scenario(args.scenario)
     if not scenario.checks:
@@ -133,7 +135,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from fmi_pd.progress import Progress
-    from fmi_pd.reproduce import reproduce
+    from fmi_pd.scenario.reproduce import reproduce
 
     progress = Progress("scenarios")
     report, outcomes = reproduce(args.out, progress=progress.update)
@@ -147,7 +149,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from fmi_pd.demo import run_demo
+    from fmi_pd.scenario.demo import run_demo
 
     result = run_demo(args.out)
     for line in result.summary():

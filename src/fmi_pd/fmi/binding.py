@@ -1,0 +1,570 @@
+"""What the ctypes layers :mod:`.fmi2` and :mod:`.fmi3` share.
+
+The two FMI versions differ in the names and signatures of their C functions, not in how this
+package drives them, so the version-independent parts live here:
+
+* :func:`status_name`, :func:`as_pointer` and :func:`dlclose`;
+* :class:`FMUBinaryBase`: unzip the FMU, load its shared library once and bind every function
+  of a version's table (the per-step ones also without argument conversion, see
+  :meth:`FMUBinaryBase.step_functions`), make instances, look value references up, clean up;
+* :class:`FMUInstanceBase`: the log the logger callback fills, status checks, and the calls
+  whose C signatures are the same in both versions (life cycle, Model Exchange states, FMU
+  states), by the names the subclass gives (``c_names``);
+* :class:`ValuesBuffer`: value references and values prepared once for the per-step get/set.
+
+Each subclass in :mod:`.fmi2` and :mod:`.fmi3` names its functions, its status values and its
+error type as class attributes, and defines the calls whose signatures differ (``do_step``,
+``get``, ``set``, ...). Every per-step call is a direct ctypes call, without argument
+conversion, on arguments made in advance.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import tempfile
+import weakref
+from collections import deque
+from ctypes import c_double, c_size_t, c_uint, c_void_p
+from pathlib import Path
+from typing import Any, Callable, ClassVar, Sequence, TypeVar
+
+import numpy as np
+from fmpy.model_description import ModelDescription
+
+from fmi_pd.errors import InputError
+from fmi_pd.fmi.archive import extract_fmu
+from fmi_pd.fmi.description import read_archive, read_description, state_names
+
+__all__ = [
+    "FMUBinaryBase",
+    "FMUInstanceBase",
+    "ValuesBuffer",
+    "as_pointer",
+    "dlclose",
+    "status_name",
+]
+
+_OK = 0  # fmi2OK, fmi3OK
+_WARNING = 1  # fmi2Warning, fmi3Warning
+
+#: ``{name: (restype, argtypes)}`` of the C functions a layer binds.
+FunctionTable = dict[str, tuple[Any, list]]
+
+_Binary = TypeVar("_Binary", bound="FMUBinaryBase")
+
+
+def status_name(names: Sequence[str], status: int) -> str:
+    """The name of `status` in `names` (indexed by status), or the number if out of range.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The status names of one FMI version, e.g. ``("fmi2OK", "fmi2Warning", ...)``.
+    status : int
+        A returned status.
+
+    Returns
+    -------
+    str
+    """
+    return names[status] if 0 <= status < len(names) else str(status)
+
+
+def as_pointer(x: Any) -> Any:
+    """`x` as an argument for a pointer parameter of a function bound without ``argtypes``.
+
+    ctypes arrays, ``c_void_p`` objects and ``byref`` results pass as they are; an address
+    given as a Python int becomes a ``c_void_p`` (passed as is, ctypes would pass a C ``int``
+    and cut a 64-bit address).
+    """
+    return c_void_p(x) if type(x) is int else x
+
+
+def dlclose(library: ctypes.CDLL) -> None:
+    """Unload a shared library loaded with :class:`ctypes.CDLL` (where the platform can).
+
+    Parameters
+    ----------
+    library : ctypes.CDLL
+        Not to be used afterwards.
+    """
+    import _ctypes  # the only way to unload a library loaded by ctypes
+
+    try:
+        _ctypes.dlclose(library._handle)
+    except (AttributeError, OSError):  # not on this platform: leave it loaded
+        pass
+
+
+# ------------------------------------------------------------------ the binary --
+
+class FMUBinaryBase:
+    """The unzipped FMU and its loaded shared library, with every function of the table bound.
+
+    Subclasses set the class attributes and :meth:`_library_path`.
+
+    Parameters
+    ----------
+    fmu : str or Path
+        A ``.fmu`` file of the subclass's FMI version (a binary for this platform inside).
+    unzip_dir : str or Path, optional
+        Where to unzip it; a temporary folder (removed by :meth:`close`) by default.
+    """
+
+    #: Prefix of the ``fmiVersion`` this loader takes, e.g. ``"2."``.
+    fmi_version_prefix: ClassVar[str]
+    #: How error messages name that version, e.g. ``"FMI 2.0"``.
+    fmi_version_label: ClassVar[str]
+    #: The one variable type :meth:`value_references` accepts, e.g. ``"Real"``.
+    value_type: ClassVar[str]
+    #: The instance class :meth:`instantiate` makes.
+    instance_type: ClassVar[type[FMUInstanceBase]]
+    #: The functions of both interfaces, of Co-Simulation only, of Model Exchange only.
+    common_functions: ClassVar[FunctionTable]
+    co_simulation_functions: ClassVar[FunctionTable]
+    model_exchange_functions: ClassVar[FunctionTable]
+    #: Functions a binary need not export (their methods raise if called).
+    optional_functions: ClassVar[frozenset[str]]
+    #: The functions called at every step (all return a status), see :meth:`step_functions`.
+    per_step_functions: ClassVar[frozenset[str]]
+
+    def __init__(self, fmu: str | Path, unzip_dir: str | Path | None = None) -> None:
+        self.path = Path(fmu)
+        self.archive = read_archive(self.path)  # refuses non-FMUs, zip slip, other versions
+        if not self.archive.fmi_version.startswith(self.fmi_version_prefix):
+            raise InputError(f"{self.path}: FMI {self.archive.fmi_version}; "
+                             f"this loader is {self.fmi_version_label}")
+        self.model_description: ModelDescription = read_description(self.path)
+        self.variables = {v.name: v for v in self.model_description.modelVariables}
+        self._own_dir = unzip_dir is None
+        self.unzip_dir = Path(tempfile.mkdtemp(prefix="fmi-pd-fmu-") if unzip_dir is None
+                              else unzip_dir)
+        self._instances: list[FMUInstanceBase] = []
+        self._libraries: dict[str, tuple[ctypes.CDLL, dict, dict]] = {}
+        # Remove our unzipped copy even if close() is never called (at the latest at exit).
+        self._remove_dir = weakref.finalize(self, shutil.rmtree, str(self.unzip_dir), True) \
+            if self._own_dir else None
+        try:
+            extract_fmu(self.path, self.unzip_dir)
+        except Exception:
+            self.close()
+            raise
+
+    # -- loading --------------------------------------------------------------------
+    def interface(self, kind: str):
+        """fmpy's ``CoSimulation`` (``kind="CS"``) or ``ModelExchange`` (``"ME"``) description.
+
+        Parameters
+        ----------
+        kind : {"CS", "ME"}
+
+        Raises
+        ------
+        InputError
+            If `kind` is neither, or the FMU has no such interface.
+        """
+        if kind not in ("CS", "ME"):
+            raise InputError(f"kind: must be 'CS' or 'ME', got {kind!r}")
+        md = self.model_description
+        interface = md.coSimulation if kind == "CS" else md.modelExchange
+        if interface is None:
+            raise InputError(f"{self.path}: the FMU has no "
+                             f"{'Co-Simulation' if kind == 'CS' else 'Model Exchange'} interface")
+        return interface
+
+    def _library_path(self, kind: str, identifier: str) -> Path:
+        """The unzipped shared library of interface `kind` (model identifier `identifier`)."""
+        raise NotImplementedError
+
+    def functions(self, kind: str) -> dict:
+        """The bound functions of the library of interface `kind` (loaded once).
+
+        A library shared by both interfaces is loaded once; every function of the table it
+        exports is bound (``restype``/``argtypes`` set).
+
+        Parameters
+        ----------
+        kind : {"CS", "ME"}
+
+        Returns
+        -------
+        dict
+            C function name -> bound ctypes function.
+
+        Raises
+        ------
+        InputError
+            If the library lacks a function `kind` requires.
+        """
+        identifier = self.interface(kind).modelIdentifier
+        if identifier not in self._libraries:
+            library = ctypes.CDLL(str(self._library_path(kind, identifier)))
+            table, untyped = {}, {}
+            for name, (restype, argtypes) in {**self.common_functions,
+                                              **self.model_exchange_functions,
+                                              **self.co_simulation_functions}.items():
+                function = getattr(library, name, None)
+                if function is not None:
+                    function.restype, function.argtypes = restype, argtypes
+                    table[name] = function
+                    if name in self.per_step_functions:
+                        untyped[name] = library[name]  # a second function object
+                        untyped[name].restype = ctypes.c_int
+            self._libraries[identifier] = (library, table, untyped)
+        table = self._libraries[identifier][1]
+        required = {**self.common_functions,
+                    **(self.co_simulation_functions if kind == "CS"
+                       else self.model_exchange_functions)}
+        missing = sorted(set(required) - self.optional_functions - set(table))
+        if missing:
+            raise InputError(f"{self.path.name}: the {kind} binary {identifier} does not export "
+                             f"{', '.join(missing)}")
+        return table
+
+    def step_functions(self, kind: str) -> dict:
+        """The per-step functions of interface `kind`, bound *without* ``argtypes``.
+
+        With ``argtypes`` set, ctypes converts every argument at every call, which costs about
+        half a microsecond a call, as much as a small model's whole step. These second bindings
+        convert nothing: the callers (the per-step methods of the instances and value buffers)
+        pass only ctypes objects of exactly the C types (``c_double``, ``c_size_t``, ``c_int``
+        or ``c_bool`` objects, arrays, pointers) made in advance.
+
+        Parameters
+        ----------
+        kind : {"CS", "ME"}
+
+        Returns
+        -------
+        dict
+            C function name -> ctypes function returning ``int`` (the status).
+        """
+        identifier = self.interface(kind).modelIdentifier
+        self.functions(kind)
+        return self._libraries[identifier][2]
+
+    def instantiate(self, kind: str = "CS", name: str | None = None,
+                    logging_on: bool = False) -> Any:
+        """A new instance of :attr:`instance_type`: Co-Simulation ``"CS"``, Model Exchange ``"ME"``.
+
+        Parameters
+        ----------
+        kind : {"CS", "ME"}
+        name : str, optional
+            Instance name (used in error messages); the model identifier by default.
+        logging_on : bool
+            Also log every call (the FMU's ``logCalls`` category); errors are always logged.
+
+        Returns
+        -------
+        FMUInstanceBase
+            Freed by :meth:`close` at the latest.
+        """
+        instance = self.instance_type(self, kind, name or self.interface(kind).modelIdentifier,
+                                      logging_on)
+        self._instances.append(instance)
+        return instance
+
+    def value_references(self, names: Sequence[str]) -> list[int]:
+        """The value references of the scalar :attr:`value_type` variables `names`.
+
+        Raises
+        ------
+        InputError
+            For an unknown variable, one of another type, or an array variable.
+        """
+        refs = []
+        for name in names:
+            variable = self.variables.get(name)
+            if variable is None:
+                raise InputError(f"{self.path.name}: no variable named {name!r}")
+            if variable.type != self.value_type:
+                raise InputError(f"{self.path.name}: variable {name!r} is {variable.type}, "
+                                 f"only {self.value_type} variables are supported")
+            if getattr(variable, "dimensions", None):  # FMI 3.0 arrays (FMI 2.0 has none)
+                raise InputError(f"{self.path.name}: variable {name!r} is an array, only "
+                                 f"scalar variables are supported")
+            refs.append(variable.valueReference)
+        return refs
+
+    # -- cleanup ----------------------------------------------------------------------
+    def close(self) -> None:
+        """Free every instance, unload the libraries and remove the unzipped files."""
+        for instance in self._instances:
+            instance.free()
+        self._instances.clear()
+        for library, _, _ in self._libraries.values():
+            dlclose(library)
+        self._libraries.clear()
+        if self._remove_dir is not None:
+            self._remove_dir()
+
+    def __enter__(self: _Binary) -> _Binary:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({str(self.path)!r})"
+
+
+# ---------------------------------------------------------------- the instance --
+
+class FMUInstanceBase:
+    """What an instance of either version shares: its log, status checks, and the calls whose
+    C signatures are the same in FMI 2.0 and 3.0 (only their names differ, :attr:`c_names`).
+
+    Subclasses set :attr:`error_type` and :attr:`c_names`, make the C instance (``self._c``)
+    and define the calls whose signatures differ (instantiation, initialization, ``do_step``,
+    event handling, directional derivatives, value access).
+
+    Parameters
+    ----------
+    binary : FMUBinaryBase
+    kind : {"CS", "ME"}
+    name : str
+        Instance name (used in error messages).
+
+    Attributes
+    ----------
+    log : collections.deque of LogRecord
+        The last 1000 messages the FMU logged.
+    n_states, n_event_indicators : int
+    state_names : list of str
+        The continuous states, in the order of the state vector.
+    """
+
+    #: Raised by :meth:`check`, with ``(function, instance, status, message)``.
+    error_type: ClassVar[type[Exception]]
+    #: The C names of the calls defined here, by role: ``free``, ``exit_initialization``,
+    #: ``terminate``, ``reset``, ``set_time``, ``set_states``, ``get_states``,
+    #: ``get_derivatives``, ``enter_event_mode``, ``enter_continuous_time_mode``,
+    #: ``get_fmu_state``, ``set_fmu_state``, ``free_fmu_state``.
+    c_names: ClassVar[dict[str, str]]
+
+    def __init__(self, binary: FMUBinaryBase, kind: str, name: str) -> None:
+        self.binary, self.kind, self.name = binary, kind, name
+        self.log: deque[Any] = deque(maxlen=1000)
+        self._last_problem: Any = None
+        self._c: c_void_p | None = None
+        self._f = binary.functions(kind)
+        self._step_f = binary.step_functions(kind)  # no argument conversion: see there
+        md = binary.model_description
+        self.n_states = len(md.derivatives)
+        self.n_event_indicators = int(md.numberOfEventIndicators or 0)
+        self.state_names = state_names(md)
+        # Prepared for the per-step calls: functions without argument conversion, and their
+        # arguments as ctypes objects of exactly the C types (the time and step are set in
+        # place; t_n itself is computed by the caller).
+        names = self.c_names
+        self._setTime = self._step_f.get(names["set_time"])
+        self._setStates = self._step_f.get(names["set_states"])
+        self._getDerivatives = self._step_f.get(names["get_derivatives"])
+        self._time, self._step = c_double(), c_double()
+        self._n_states = c_size_t(self.n_states)
+
+    # -- status -----------------------------------------------------------------------
+    def _keep(self, record: Any) -> None:
+        """Log `record` (a ``LogRecord`` from the logger callback); remember it if not OK."""
+        self.log.append(record)
+        if record.status != _OK:
+            self._last_problem = record
+
+    def _problem(self) -> str:
+        record = self._last_problem or (self.log[-1] if self.log else None)
+        return record.message if record is not None else ""
+
+    def check(self, status: int, function: str) -> None:
+        """Raise :attr:`error_type` unless `status` is OK or Warning.
+
+        Parameters
+        ----------
+        status : int
+            What `function` returned.
+        function : str
+            The C function, for the message.
+        """
+        if status != _OK and status != _WARNING:
+            raise self.error_type(function, self.name, status, self._problem())
+
+    def _call(self, function: str, *args: Any) -> None:
+        self.check(self._f[function](self._c, *args), function)
+
+    def _optional(self, function: str) -> Callable:
+        if function not in self._f:
+            raise InputError(f"{self.binary.path.name}: does not export {function}")
+        return self._f[function]
+
+    @property
+    def alive(self) -> bool:
+        """Whether the instance has not been freed."""
+        return self._c is not None
+
+    # -- life cycle -------------------------------------------------------------------
+    def free(self) -> None:
+        """``fmi*FreeInstance`` (idempotent)."""
+        if self._c is not None:
+            self._f[self.c_names["free"]](self._c)
+            self._c = None
+
+    def exit_initialization_mode(self) -> None:
+        """``fmi*ExitInitializationMode`` (CS: step mode; ME: event mode in FMI 3.0)."""
+        self._call(self.c_names["exit_initialization"])
+
+    def terminate(self) -> None:
+        """``fmi*Terminate``."""
+        self._call(self.c_names["terminate"])
+
+    def reset(self) -> None:
+        """``fmi*Reset``."""
+        self._call(self.c_names["reset"])
+
+    # -- Model Exchange -----------------------------------------------------------------
+    def set_time(self, t: float) -> None:
+        """``fmi*SetTime``."""
+        self._time.value = t
+        status = self._setTime(self._c, self._time)
+        if status:
+            self.check(status, self.c_names["set_time"])
+
+    def set_continuous_states(self, x: ctypes.Array | c_void_p) -> None:
+        """``fmi*SetContinuousStates`` from `x` (``n_states`` doubles: ctypes array or pointer)."""
+        status = self._setStates(self._c, as_pointer(x), self._n_states)
+        if status:
+            self.check(status, self.c_names["set_states"])
+
+    def get_derivatives(self, dx: ctypes.Array | c_void_p) -> None:
+        """The derivatives of the continuous states into `dx` (``n_states`` doubles)."""
+        status = self._getDerivatives(self._c, as_pointer(dx), self._n_states)
+        if status:
+            self.check(status, self.c_names["get_derivatives"])
+
+    def get_continuous_states(self) -> np.ndarray:
+        """``fmi*GetContinuousStates`` as a new array (for set-up)."""
+        x = (c_double * max(self.n_states, 1))()
+        self._call(self.c_names["get_states"], x, self.n_states)
+        return np.array(x[: self.n_states])
+
+    def enter_event_mode(self) -> None:
+        """``fmi*EnterEventMode``."""
+        self._call(self.c_names["enter_event_mode"])
+
+    def enter_continuous_time_mode(self) -> None:
+        """``fmi*EnterContinuousTimeMode``."""
+        self._call(self.c_names["enter_continuous_time_mode"])
+
+    # -- optional capabilities ------------------------------------------------------------
+    def get_fmu_state(self) -> c_void_p:
+        """``fmi*GetFMUState``: a handle to free with :meth:`free_fmu_state`."""
+        name = self.c_names["get_fmu_state"]
+        state = c_void_p()
+        self.check(self._optional(name)(self._c, ctypes.byref(state)), name)
+        return state
+
+    def set_fmu_state(self, state: c_void_p) -> None:
+        """``fmi*SetFMUState``."""
+        name = self.c_names["set_fmu_state"]
+        self.check(self._optional(name)(self._c, state), name)
+
+    def free_fmu_state(self, state: c_void_p) -> None:
+        """``fmi*FreeFMUState``."""
+        name = self.c_names["free_fmu_state"]
+        self.check(self._optional(name)(self._c, ctypes.byref(state)), name)
+
+    # -- values -----------------------------------------------------------------------
+    def real_values(self, names: Sequence[str], buffer: ctypes.Array | None = None,
+                    offset: int = 0) -> ValuesBuffer:
+        """Prepared value references and values of variables `names` (a :class:`ValuesBuffer`)."""
+        raise NotImplementedError
+
+    def set_real(self, values: dict[str, float]) -> None:
+        """Set ``{name: value}`` (for set-up; steps use :meth:`real_values`).
+
+        Parameters
+        ----------
+        values : dict of str to float
+        """
+        port = self.real_values(list(values))
+        port.array[:] = [float(v) for v in values.values()]
+        port.set()
+
+    def get_real(self, names: Sequence[str]) -> np.ndarray:
+        """The values of `names` as a new array (for set-up and tests; steps use
+        :meth:`real_values`).
+
+        Parameters
+        ----------
+        names : sequence of str
+        """
+        port = self.real_values(names)
+        port.get()
+        return port.array.copy()
+
+
+class ValuesBuffer:
+    """The value references and values of some variables of one instance, prepared once.
+
+    The base of :class:`~fmi_pd.fmi.fmi2.RealValues` and
+    :class:`~fmi_pd.fmi.fmi3.Float64Values`, whose ``get`` and ``set`` call `get_function`
+    and `set_function` directly with the pointers made here, so that they allocate nothing.
+
+    Parameters
+    ----------
+    instance : FMUInstanceBase
+    names : sequence of str
+        The variables, in the order of the values.
+    buffer : ctypes array of c_double, optional
+        Memory to hold the values (``len(names)`` doubles from index `offset`), e.g. the
+        master's signal vector, so that the get function writes straight into it. A new array
+        by default.
+    offset : int
+        First index in `buffer`.
+    get_function, set_function : ctypes function
+        The instance's get and set functions of these values, bound without ``argtypes``
+        (:meth:`FMUBinaryBase.step_functions`): the arguments are made here, as ctypes objects.
+
+    Attributes
+    ----------
+    names : tuple of str
+    n : int
+        The number of values.
+    vr : ctypes array of c_uint
+        The value references.
+    values : ctypes array of c_double
+        The values (a view into `buffer` when given).
+    array : numpy.ndarray
+        The same memory as :attr:`values`, as a float array.
+    """
+
+    def __init__(self, instance: FMUInstanceBase, names: Sequence[str],
+                 buffer: ctypes.Array | None, offset: int,
+                 get_function: Callable[..., int], set_function: Callable[..., int]) -> None:
+        self.instance, self.names, self.n = instance, tuple(names), len(names)
+        self.vr = (c_uint * max(self.n, 1))(*instance.binary.value_references(self.names))
+        if buffer is None:
+            self.values = (c_double * max(self.n, 1))()
+        else:
+            if offset < 0 or offset + self.n > len(buffer):
+                raise ValueError(f"buffer of {len(buffer)} doubles has no room for {self.n} "
+                                 f"values at {offset}")
+            self.values = (c_double * max(self.n, 1)).from_buffer(
+                buffer, offset * ctypes.sizeof(c_double)) if self.n else (c_double * 1)()
+        self.array = np.ctypeslib.as_array(self.values)[: self.n]
+        self._vr_p = ctypes.cast(self.vr, c_void_p)
+        self._values_p = ctypes.cast(self.values, c_void_p)
+        self._n = c_size_t(self.n)
+        self._get = get_function
+        self._set = set_function
+
+    def get(self) -> None:
+        """Read the values from the instance into :attr:`values`."""
+        raise NotImplementedError
+
+    def set(self) -> None:
+        """Write :attr:`values` to the instance."""
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.instance.name!r}, {list(self.names)!r})"

@@ -1,0 +1,465 @@
+"""A :class:`~fmi_pd.design.plant.Plant` probed from a Model Exchange FMU (eq. 1).
+
+For a point ``(t, y, dy)``, parameters ``p`` and disturbance ``d``, the FMU's continuous
+states are set so that its mapped outputs equal ``(y, dy)``, the control inputs are set to
+zero and ``ddy`` is read: that is ``f``. Column ``j`` of ``F`` is the directional derivative
+of ``ddy`` along ``u_j`` where the FMU provides directional derivatives, else ``ddy`` at
+``u = e_j`` minus ``f``. Both are exact for input-affine plants; the first probe checks that
+``ddy`` is affine in ``u`` and warns when it is not.
+
+Parameters are fixed in FMI 2.0: each distinct ``p`` gets its own instance (reset and
+re-initialised when the pool of instances is full).
+
+The FMU is opened and initialized through :mod:`fmi_pd.fmi`'s session functions, one code
+path for FMI 2.0 and 3.0. The design evaluates ``F`` and ``f`` at hundreds of thousands of points, each a
+few dozen FMU calls (a Newton iteration on the outputs, directional derivatives), so the
+binary is unzipped and loaded once per plant, and every call passes value references and
+values prepared once per instance (:meth:`~fmi_pd.fmi.binding.FMUInstanceBase.real_values`),
+without building Python lists.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import warnings
+from collections import OrderedDict
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from fmi_pd.design.boxes import ParameterBox, empty_box, parameter_box
+from fmi_pd.design.plant import Plant
+from fmi_pd.errors import InputError
+from fmi_pd.fmi import (
+    FMUBinaryBase,
+    FMUInstanceBase,
+    ValuesBuffer,
+    initialize,
+    load_binary,
+    open_fmu,
+    provides_directional_derivatives,
+    read_archive,
+    state_names,
+)
+from fmi_pd.plant.mapping import PlantMapping, check_mapping
+
+__all__ = ["FMUPlant", "fmu_plant"]
+
+_MAX_INSTANCES = 16
+
+
+class _Jacobian:
+    """Memory that directional derivatives write a Jacobian into, one column per call.
+
+    The matrix is column-major so that each column is contiguous: the ctypes array of column
+    ``j`` is a view of it, and the FMU writes its results in place (no copy per column).
+    """
+
+    __slots__ = ("matrix", "columns")
+
+    def __init__(self, n_unknowns: int, n_knowns: int) -> None:
+        self.matrix = np.zeros((n_unknowns, n_knowns), order="F")
+        self.columns = [(ctypes.c_double * n_unknowns).from_buffer(self.matrix[:, j])
+                        for j in range(n_knowns)]
+
+
+class _Instance:
+    """One ME instance, initialised with fixed parameter values, in continuous-time mode.
+
+    Making an instance prepares every buffer the probes pass to the FMU (states, derivatives,
+    inputs, outputs, the value references of the directional derivatives); changing its
+    parameters is cheap: :meth:`configure` resets it and initialises it again with new values.
+
+    Attributes
+    ----------
+    fmu : FMUInstanceBase
+    x, dx : ctypes arrays of c_double
+        The continuous states (the start point of the next Newton iteration) and their
+        derivatives; :attr:`x_array` and :attr:`dx_array` are numpy views of the same memory.
+    """
+
+    def __init__(self, plant: FMUPlant, p: tuple[float, ...], name: str) -> None:
+        self.plant = plant
+        fmu: FMUInstanceBase = open_fmu(plant.binary, "ME", name)
+        self.fmu = fmu
+        mapping, nx = plant.mapping, plant.nx
+        self.x, self.dx = (ctypes.c_double * nx)(), (ctypes.c_double * nx)()
+        self.x_array = np.ctypeslib.as_array(self.x)
+        self.dx_array = np.ctypeslib.as_array(self.dx)
+        self.u = fmu.real_values(mapping.u)
+        self.d = fmu.real_values(mapping.d)
+        self.z = fmu.real_values((*mapping.y, *mapping.dy))  # the outputs Newton matches
+        self.compensation = fmu.real_values(plant._compensation)
+        # Directional derivatives: one known at a time, seed 1 (a column of the Jacobian).
+        self.states = [fmu.real_values([state]) for state in plant._state_names]
+        self.inputs = [fmu.real_values([u]) for u in mapping.u]
+        self.derivatives = fmu.real_values(plant._derivative_names)
+        self.seed = (ctypes.c_double * 1)(1.0)
+        self.jacobians = {self.z: _Jacobian(self.z.n, nx),
+                          self.derivatives: _Jacobian(nx, mapping.r)}
+        # d(y, dy)/dx where it was last computed: (the states as bytes, the context, the
+        # matrix). The context counts the changes of time and d (and of the parameters), so
+        # that a matrix is known to belong to the current one (FMUPlant._output_jacobian).
+        self.map_at: tuple[bytes, int, np.ndarray] | None = None
+        self.context, self.context_key = 0, None
+        self.outputs: dict[tuple[str, ...], ValuesBuffer] = {}  # for FMUPlant.outputs_at
+        self._initialised = False
+        self.configure(p)
+
+    def configure(self, p: tuple[float, ...]) -> None:
+        """(Re-)initialise with the parameters `p` of the plant's box."""
+        plant, fmu = self.plant, self.fmu
+        if self._initialised:
+            fmu.reset()
+        values = {**plant.mapping.parameters, **dict(zip(plant.box.names, p))}
+        initialize(fmu, 0.0, {name: values[name] for name in plant._parameter_names})
+        self.x_array[:] = fmu.get_continuous_states()  # Newton starts from the start states
+        self.map_at, self.context_key = None, None  # new parameters: nothing computed holds
+        self.context += 1
+        self._initialised = True
+
+    def output_values(self, names: tuple[str, ...]) -> ValuesBuffer:
+        """The prepared buffer of the variables `names` (made on first use)."""
+        buffer = self.outputs.get(names)
+        if buffer is None:
+            buffer = self.outputs[names] = self.fmu.real_values(names)
+        return buffer
+
+    def close(self) -> None:
+        """Terminate and free the FMU instance."""
+        try:
+            self.fmu.terminate()
+        finally:
+            self.fmu.free()
+
+
+class FMUPlant(Plant):
+    """eq. 1 of a Model Exchange FMU, for the design code. Use :func:`fmu_plant`.
+
+    Attributes
+    ----------
+    binary : FMUBinaryBase
+        The unzipped FMU and its loaded library, shared by every instance; :meth:`close`
+        frees them.
+    md : fmpy.model_description.ModelDescription
+        The FMU's model description.
+    """
+
+    def __init__(self, fmu: str | Path, mapping: PlantMapping,
+                 disturbance: ParameterBox | None = None,
+                 compensation: tuple[str, ...] = ()) -> None:
+        self._instances: OrderedDict[tuple[float, ...], _Instance] = OrderedDict()
+        read_archive(fmu).require_binary("ModelExchange")
+        self.binary: FMUBinaryBase = load_binary(fmu)  # unzipped once, for every instance
+        try:
+            self._describe(fmu, mapping, disturbance, tuple(compensation))
+        except BaseException:
+            self.binary.close()
+            raise
+
+    def _describe(self, fmu: str | Path, mapping: PlantMapping,
+                  disturbance: ParameterBox | None, compensation: tuple[str, ...]) -> None:
+        """Check `mapping` against the model description and keep what the probes need."""
+        self.md = self.binary.model_description
+        check_mapping(mapping, self.md)
+        self.mapping = mapping
+        self.name = self.md.modelName
+        self.m, self.r = mapping.m, mapping.r
+        self.box = parameter_box(dict(mapping.uncertain)) if mapping.uncertain else empty_box()
+        self.disturbance = disturbance or empty_box()
+        if self.disturbance.mu != len(mapping.d):
+            raise InputError(f"{mapping.where} d: {len(mapping.d)} disturbance inputs, but the "
+                             f"disturbance box has {self.disturbance.mu}")
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.nx = len(self.md.derivatives)
+        if self.nx != 2 * self.m:
+            raise InputError(f"{fmu}: {self.nx} continuous states, but eq. 1 with m = {self.m} "
+                             f"outputs needs 2m = {2 * self.m} (y and dy): F and f cannot be probed")
+        self._state_names = state_names(self.md)
+        self._derivative_names = [d.variable.name for d in self.md.derivatives]
+        index = {name: i for i, name in enumerate(self._state_names)}
+        # y and dy are states (our plants) or outputs of the states (e.g. phiA = phi_rel + phi0)
+        self._direct = all(n in index for n in (*mapping.y, *mapping.dy))
+        if self._direct:
+            self._y_index = [index[n] for n in mapping.y]
+            self._dy_index = [index[n] for n in mapping.dy]
+            self._z_index = self._y_index + self._dy_index
+            self._dy_rows = np.eye(self.nx)[self._dy_index]  # d dy / d x
+        self._directional = provides_directional_derivatives(fmu, "ModelExchange")
+        if compensation and len(compensation) != self.r:
+            raise InputError(f"{mapping.where}: {len(compensation)} compensation outputs for "
+                             f"r = {self.r} inputs")
+        self._compensation = compensation
+        # the parameters each instance sets: the run's values, then the box (in dict order)
+        self._parameter_names = list({**mapping.parameters, **dict.fromkeys(self.box.names)})
+        self._u_zero = np.zeros(self.r)
+        self._u_unit = np.eye(self.r)
+        self.unzipped = self.binary.unzip_dir
+        self._affinity_checked = False
+        self._last: tuple | None = None
+        self._linear_map: np.ndarray | None = None  # d(y, dy)/dx when it is constant
+        self._map_tested = False
+
+    # -- instances -------------------------------------------------------------------
+    @staticmethod
+    def _key(p: np.ndarray) -> tuple[float, ...]:
+        return tuple(np.asarray(p, dtype=float).ravel().tolist())
+
+    def _instance(self, p: np.ndarray) -> _Instance:
+        key = self._key(p)
+        instance = self._instances.get(key)
+        if instance is not None:
+            self._instances.move_to_end(key)
+            return instance
+        if len(self._instances) >= _MAX_INSTANCES:  # reuse the least recently used one
+            _, instance = self._instances.popitem(last=False)
+            instance.configure(key)
+        else:
+            instance = _Instance(self, key, f"probe{len(self._instances)}")
+        self._instances[key] = instance
+        return instance
+
+    def close(self) -> None:
+        """Free every FMU instance, unload the library and remove the extracted files.
+
+        Idempotent; the plant cannot probe afterwards.
+        """
+        try:
+            while self._instances:
+                self._instances.popitem(last=False)[1].close()
+        finally:
+            binary = getattr(self, "binary", None)
+            if binary is not None:
+                binary.close()
+
+    def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # -- probing ---------------------------------------------------------------------
+    def _directional_jacobian(self, inst: _Instance, unknowns: ValuesBuffer,
+                              knowns: Sequence[ValuesBuffer]) -> np.ndarray:
+        """d unknowns / d knowns at the instance's point: one directional derivative per
+        known (a one-variable buffer), seed 1, written straight into the instance's
+        workspace for `unknowns`; returned as a new (row-major) array."""
+        work = inst.jacobians[unknowns]
+        directional_derivative, seed = inst.fmu.directional_derivative, inst.seed
+        for known, column in zip(knowns, work.columns):
+            directional_derivative(unknowns, known, seed, column)
+        return np.array(work.matrix, order="C")
+
+    def _state_jacobian(self, inst: _Instance) -> np.ndarray:
+        """d(y, dy)/dx at the instance's current point: directional derivatives, else
+        forward differences in the states."""
+        if self._directional:
+            return self._directional_jacobian(inst, inst.z, inst.states)
+        fmu, z, x = inst.fmu, inst.z, inst.x_array
+        z.get()
+        base = z.array.copy()
+        jacobian = np.empty((z.n, self.nx))
+        for i in range(self.nx):
+            step = 1e-7 * max(1.0, abs(float(x[i])))
+            x[i] += step
+            fmu.set_continuous_states(inst.x)
+            z.get()
+            jacobian[:, i] = (z.array - base) / step
+            x[i] -= step
+            fmu.set_continuous_states(inst.x)
+        return jacobian
+
+    def _output_jacobian(self, inst: _Instance, steer: bool = False) -> np.ndarray:
+        """d(y, dy)/dx at the current point; computed once when the map is linear.
+
+        Outputs of third-party FMUs are often the states up to sign and offset (phiA =
+        phi_rel + phi0): then the Jacobian is the same everywhere, which the first call
+        tests at a second, shifted point.
+
+        Otherwise each instance keeps the last one it computed, with the states and the
+        context (time, disturbance) it was computed at. It is reused at the same states in the
+        same context (Newton's last step, ``ddy`` and ``F`` share it) and, with `steer`, at the
+        same states in any context: a Newton step only needs a Jacobian to steer by, and a
+        probe's Newton iteration starts where the instance's previous probe ended, whose
+        Jacobian is at hand (``ddy`` and ``F`` themselves always use one of their own context).
+        """
+        if self._linear_map is not None:
+            return self._linear_map
+        point = inst.x_array.tobytes()
+        known = inst.map_at
+        if known is not None and known[0] == point and (steer or known[1] == inst.context):
+            return known[2]
+        C = self._state_jacobian(inst)
+        inst.map_at = (point, inst.context, C)
+        if not self._map_tested:
+            self._map_tested = True
+            x = inst.x_array
+            saved = x.copy()
+            x[:] = saved + 0.37 * np.arange(1, self.nx + 1)
+            inst.fmu.set_continuous_states(inst.x)
+            shifted = self._state_jacobian(inst)
+            x[:] = saved
+            inst.fmu.set_continuous_states(inst.x)
+            if np.allclose(C, shifted, rtol=1e-10, atol=1e-12):
+                self._linear_map = C
+        return C
+
+    def _set_point(self, inst: _Instance, y, dy) -> None:
+        """Set the states so that the mapped outputs are (y, dy): directly, or by Newton."""
+        fmu, x = inst.fmu, inst.x_array
+        if self._direct:
+            x[self._z_index] = np.concatenate([y, dy])
+            fmu.set_continuous_states(inst.x)
+            return
+        target = np.concatenate([y, dy]).astype(float)
+        tolerance = 1e-12 * (1.0 + np.abs(target).max())
+        z = inst.z
+        for _ in range(20):
+            fmu.set_continuous_states(inst.x)
+            z.get()
+            residual = target - z.array
+            if np.abs(residual).max() <= tolerance:
+                return
+            try:
+                step = np.linalg.solve(self._output_jacobian(inst, steer=True), residual)
+            except np.linalg.LinAlgError:
+                raise InputError(f"{self.name}: the outputs y, dy do not determine the states "
+                                 f"near y = {y}, dy = {dy} (singular d(y, dy)/dx)") from None
+            x += step
+        raise InputError(f"{self.name}: no states give y = {y}, dy = {dy} (Newton did not converge)")
+
+    def _place(self, inst: _Instance, t: float, y, dy, d, u) -> None:
+        """Put the instance at time `t`, inputs `d`, `u` and the states of outputs (y, dy)."""
+        t = float(t)
+        inst.fmu.set_time(t)
+        if inst.d.n:
+            inst.d.array[:] = d
+            inst.d.set()
+        context = (t, inst.d.array.tobytes())
+        if context != inst.context_key:
+            inst.context_key = context
+            inst.context += 1
+        inst.u.array[:] = u
+        inst.u.set()
+        self._set_point(inst, y, dy)
+
+    def _ddy(self, inst: _Instance, t: float, y, dy, d, u) -> np.ndarray:
+        self._place(inst, t, y, dy, d, u)
+        inst.fmu.get_derivatives(inst.dx)
+        if self._direct:
+            return inst.dx_array[self._dy_index]  # a copy (index list)
+        return self._output_jacobian(inst)[self.m:] @ inst.dx_array
+
+    def _probe(self, inst: _Instance, t, y, dy, d) -> tuple[np.ndarray, np.ndarray]:
+        """``(F, f)`` at a point, with the instance of its parameters (``f`` uncompensated).
+
+        Called straight from the public methods, so that the affinity warning points at
+        their caller (``stacklevel``).
+        """
+        zero = self._u_zero
+        f = self._ddy(inst, t, y, dy, d, zero)
+        F = np.empty((self.m, self.r))
+        if self._directional:
+            # d ddy / d u_j = (d dy / d x) (d x' / d u_j): exact for an input-affine plant
+            dx_du = self._directional_jacobian(inst, inst.derivatives, inst.inputs)
+            dz_dx = self._dy_rows if self._direct else self._output_jacobian(inst)[self.m:]
+            F[:] = dz_dx @ dx_du
+        else:
+            for j in range(self.r):
+                F[:, j] = self._ddy(inst, t, y, dy, d, self._u_unit[j]) - f
+        if not self._affinity_checked:
+            self._affinity_checked = True
+            for j in range(self.r):
+                twice = self._ddy(inst, t, y, dy, d, 2.0 * self._u_unit[j]) - f
+                if not np.allclose(twice, 2.0 * F[:, j], rtol=1e-6, atol=1e-9):
+                    warnings.warn(f"{self.name}: ddy is not affine in {self.mapping.u[j]!r} "
+                                  f"(eq. 1 assumes y'' = F u + f); F is its local slope at u = 0",
+                                  stacklevel=3)
+            self._ddy(inst, t, y, dy, d, zero)
+        return F, f
+
+    def _compensated(self, inst: _Instance, F: np.ndarray, f: np.ndarray) -> np.ndarray:
+        """f, plus F u_c when the controller adds plant outputs u_c (gravity, law 70); the
+        instance is still at the probed point."""
+        if not self._compensation:
+            return f
+        values = inst.compensation
+        values.get()
+        return f + F @ values.array
+
+    # The design code asks F_many and f_many at the same points one after the other: one
+    # probe gives both, so the last batch is kept.
+    def _batch(self, t, y, dy, d, p) -> tuple[np.ndarray, np.ndarray]:
+        key = (np.asarray(t).tobytes(), np.asarray(y).tobytes(), np.asarray(dy).tobytes(),
+               np.asarray(p).tobytes(), np.asarray(d).tobytes())
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
+        F = np.zeros((len(t), self.m, self.r))
+        f = np.zeros((len(t), self.m))
+        for i in range(len(t)):  # compensate right after each probe, at its point
+            inst = self._instance(p[i])
+            F_i, f_i = self._probe(inst, t[i], y[i], dy[i], d[i])
+            F[i], f[i] = F_i, self._compensated(inst, F_i, f_i)
+        self._last = (key, (F, f))
+        return F, f
+
+    def _default_d(self, n: int) -> np.ndarray:
+        d = self.disturbance.center if self.disturbance.mu else np.zeros(0)
+        return np.tile(d, (n, 1))
+
+    def F_many(self, t, y, dy, p) -> np.ndarray:
+        return self._batch(t, y, dy, self._default_d(len(t)), p)[0]
+
+    def f_many(self, t, y, dy, d, p) -> np.ndarray:
+        return self._batch(t, y, dy, d, p)[1]
+
+    def outputs_at(self, t: float, y: np.ndarray, dy: np.ndarray, p: np.ndarray,
+                   names: tuple[str, ...]) -> np.ndarray:
+        """The FMU's variables `names` at the point ``(t, y, dy)`` with parameters `p`.
+
+        The inputs are ``u = 0`` and ``d`` at the centre of its box. Only the outputs are
+        read: ``ddy`` is not needed here, so neither the derivatives nor ``d(y, dy)/dx`` at
+        the point are computed.
+        """
+        inst = self._instance(p)
+        d = self.disturbance.center if self.disturbance.mu else np.zeros(0)
+        self._place(inst, t, y, dy, d, self._u_zero)
+        values = inst.output_values(tuple(names))
+        values.get()
+        return values.array.copy()
+
+    def F(self, t: float, y: np.ndarray, dy: np.ndarray, p: np.ndarray) -> np.ndarray:
+        d = self.disturbance.center if self.disturbance.mu else np.zeros(0)
+        return self._probe(self._instance(p), t, y, dy, d)[0]
+
+    def f(self, t: float, y: np.ndarray, dy: np.ndarray, d: np.ndarray, p: np.ndarray) -> np.ndarray:
+        inst = self._instance(p)
+        return self._compensated(inst, *self._probe(inst, t, y, dy, d))
+
+
+def fmu_plant(fmu: str | Path, mapping: PlantMapping,
+              disturbance: ParameterBox | None = None,
+              compensation: tuple[str, ...] = ()) -> FMUPlant:
+    """The plant of eq. 1 probed from a Model Exchange FMU under a :class:`PlantMapping`.
+
+    Parameters
+    ----------
+    fmu : str or Path
+        The FMU file (resolve built-in plant names with :func:`fmi_pd.build.resolve_fmu`).
+    mapping : PlantMapping
+        Which inputs are ``u`` and ``d``, which states are ``y`` and ``dy``, and the box of
+        the uncertain parameters ``p`` (in the mapping's order).
+    disturbance : ParameterBox, optional
+        The box of ``d`` (one range per disturbance input).
+    compensation : tuple of str, optional
+        FMU outputs added to ``u`` by the controller (``u_c``, e.g. the robot's gravity
+        torques ``ug1..3``, law 70): ``f`` then includes ``F u_c``.
+
+    Returns
+    -------
+    FMUPlant
+        Call :meth:`FMUPlant.close` when done: it frees the instances, the loaded library
+        and the unzipped files.
+    """
+    return FMUPlant(fmu, mapping, disturbance, compensation)
