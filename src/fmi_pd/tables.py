@@ -88,7 +88,8 @@ class Table:
     @property
     def where(self) -> str:
         """``file [table]``, the start of every error about this table."""
-        return f"{self.file} [{self.name}]" if self.name else self.file
+        table = f"[{self.name}]" if self.name and not self.name.startswith("[") else self.name
+        return " ".join(part for part in (self.file, table) if part)
 
     def error(self, key: str | None, message: str) -> InputError:
         """The :class:`InputError` ``file [table] key: message``."""
@@ -133,7 +134,7 @@ class Table:
         if not isinstance(value, list):
             raise InputError(f"{self.file}: [[{key}]] must be an array of tables, got "
                              f"{_shown(value)}")
-        return [Table(item, self.file, f"[{self._child(key)}] #{i + 1}")
+        return [Table(item, self.file, f"[[{self._child(key)}]] #{i + 1}")
                 for i, item in enumerate(value)]
 
     def _child(self, key: str) -> str:

@@ -8,18 +8,12 @@ followed by its derivative, outputs.
 
 from __future__ import annotations
 
-import math
 import re
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from fmi_pd.errors import InputError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from fmi_pd.tables import REQUIRED, Table, load_toml
 
 __all__ = ["Variable", "ModelDeclaration", "load_declaration", "SOLVER_STEP"]
 
@@ -110,62 +104,23 @@ class ModelDeclaration:
         return self.of_kind("derivative")
 
 
-def _number(where: str, table: dict, key: str, required: bool = False) -> float | None:
-    if key not in table:
-        if required:
-            raise InputError(f"{where}: missing field '{key}'")
-        return None
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"{where}: field '{key}' must be a finite number, got {value!r}")
-    return float(value)
-
-
-def _text(where: str, table: dict, key: str, required: bool = False) -> str | None:
-    if key not in table:
-        if required:
-            raise InputError(f"{where}: missing field '{key}'")
-        return None
-    value = table[key]
-    if not isinstance(value, str):
-        raise InputError(f"{where}: field '{key}' must be a string, got {value!r}")
-    return value
-
-
-def _names(where: str, table: dict, key: str) -> tuple[str, ...]:
-    value = table.get(key, [])
-    if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
-        raise InputError(f"{where}: field '{key}' must be a list of variable names")
-    return tuple(value)
-
-
-def _check_keys(where: str, table: dict, allowed: set[str]) -> None:
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise InputError(f"{where}: unknown field '{unknown[0]}' (allowed: {', '.join(sorted(allowed))})")
-
-
-def _variable(where: str, table: dict, kind: str, vr: int) -> Variable:
-    if not isinstance(table, dict):
-        raise InputError(f"{where}: must be a table")
-    _check_keys(where, table, _TABLE_KEYS[kind])
-    name = _text(where, table, "name", required=True)
+def _variable(table: Table, kind: str, vr: int) -> Variable:
+    table.allow(_TABLE_KEYS[kind])
+    name = table.str("name")
     if not _C_NAME.match(name):
-        raise InputError(f"{where}: name {name!r} must be a C identifier")
-    where = f"{where} ({name})"
-    start = _number(where, table, "start", required=kind != "output")
-    low, high = _number(where, table, "min"), _number(where, table, "max")
+        raise table.error("name", f"{name!r} must be a C identifier")
+    table = Table(table.data, table.file, f"{table.name} ({name})")
+    start = table.float("start", REQUIRED if kind != "output" else None)
+    low, high = table.float("min", None), table.float("max", None)
     if low is not None and high is not None and low > high:
-        raise InputError(f"{where}: min {low} is greater than max {high}")
+        raise table.error("min", f"{low} is greater than max {high}")
     for bound, ok in (("min", low is None or start is None or start >= low),
                       ("max", high is None or start is None or start <= high)):
         if not ok:
-            raise InputError(f"{where}: start {start} is outside its {bound}")
+            raise table.error("start", f"{start} is outside its {bound}")
     causality = {"parameter": "parameter", "input": "input", "output": "output"}.get(kind, "local")
     if kind == "state":
-        causality = _text(where, table, "causality") or "output"
-        if causality not in ("output", "local"):
-            raise InputError(f"{where}: causality must be 'output' or 'local', got {causality!r}")
+        causality = table.str("causality", "output", ("output", "local"))
     return Variable(
         name=name,
         kind=kind,
@@ -173,9 +128,9 @@ def _variable(where: str, table: dict, kind: str, vr: int) -> Variable:
         start=start,
         min=low,
         max=high,
-        unit=_text(where, table, "unit"),
-        description=_text(where, table, "description") or "",
-        depends=_names(where, table, "depends") if kind == "output" else (name,) if kind == "state" else (),
+        unit=table.str("unit", None),
+        description=table.str("description", ""),
+        depends=table.strings("depends") if kind == "output" else (name,) if kind == "state" else (),
         causality=causality,
     )
 
@@ -200,50 +155,35 @@ def load_declaration(path: str | Path) -> ModelDeclaration:
     path = Path(path)
     if path.is_dir():
         path = path / "model.toml"
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: {exc}") from None
-    _check_keys(str(path), data, {"model", *_TABLE_KEYS})
-    model = data.get("model")
-    if not isinstance(model, dict):
-        raise InputError(f"{path}: missing table [model]")
-    where = f"{path} [model]"
-    _check_keys(where, model, _MODEL_KEYS)
-    name = _text(where, model, "name", required=True)
+    top = Table(load_toml(path), path)
+    top.allow({"model", *_TABLE_KEYS})
+    model = top.table("model", required=True)
+    model.allow(_MODEL_KEYS)
+    name = model.str("name")
     if name != path.parent.name:
-        raise InputError(f"{where}: name {name!r} must equal the folder name {path.parent.name!r}")
-    solver_step = _number(where, model, "solver_step", required=True)
-    if solver_step <= 0:
-        raise InputError(f"{where}: solver_step must be > 0")
-
-    tables = {kind: data.get(kind, []) for kind in _TABLE_KEYS}
-    for kind, entries in tables.items():
-        if not isinstance(entries, list):
-            raise InputError(f"{path}: [[{kind}]] must be an array of tables")
+        raise model.error("name", f"{name!r} must equal the folder name {path.parent.name!r}")
+    solver_step = model.float("solver_step", positive=True)
+    tables = {kind: top.tables(kind) for kind in _TABLE_KEYS}
 
     variables: list[Variable] = []
     add = variables.append
-    for i, table in enumerate(tables["parameter"]):
-        add(_variable(f"{path} [[parameter]] #{i + 1}", table, "parameter", len(variables)))
+    for table in tables["parameter"]:
+        add(_variable(table, "parameter", len(variables)))
     add(Variable(SOLVER_STEP, "parameter", len(variables), start=solver_step, min=0.0, unit="s",
                  description="fixed step of the RK4 integrator used by Co-Simulation doStep",
                  causality="parameter"))
-    for i, table in enumerate(tables["input"]):
-        add(_variable(f"{path} [[input]] #{i + 1}", table, "input", len(variables)))
-    for i, table in enumerate(tables["state"]):
-        where_state = f"{path} [[state]] #{i + 1}"
-        state = _variable(where_state, table, "state", len(variables))
+    for table in tables["input"]:
+        add(_variable(table, "input", len(variables)))
+    for table in tables["state"]:
+        state = _variable(table, "state", len(variables))
         add(state)
         add(Variable(f"der({state.name})", "derivative", len(variables),
                      unit=_derivative_unit(state.unit),
                      description=f"derivative of {state.name}",
-                     depends=_names(where_state, table, "derivative_depends"),
+                     depends=table.strings("derivative_depends"),
                      derivative_of=state.name))
-    for i, table in enumerate(tables["output"]):
-        add(_variable(f"{path} [[output]] #{i + 1}", table, "output", len(variables)))
+    for table in tables["output"]:
+        add(_variable(table, "output", len(variables)))
 
     names = [v.name for v in variables]
     duplicates = sorted({n for n in names if names.count(n) > 1})
@@ -258,11 +198,11 @@ def load_declaration(path: str | Path) -> ModelDeclaration:
 
     return ModelDeclaration(
         name=name,
-        description=_text(where, model, "description") or name,
-        paper=_text(where, model, "paper") or "",
+        description=model.str("description", name),
+        paper=model.str("paper", ""),
         solver_step=solver_step,
-        stop_time=_number(where, model, "stop_time") or 1.0,
-        step_size=_number(where, model, "step_size") or solver_step,
+        stop_time=model.float("stop_time", 1.0, positive=True),
+        step_size=model.float("step_size", solver_step, positive=True),
         variables=tuple(variables),
         source=path,
     )

@@ -20,7 +20,6 @@ one from a model description for the user to edit (``fmi-pd map``).
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,14 +28,15 @@ from typing import Mapping
 from fmpy.model_description import ModelDescription
 
 from fmi_pd.errors import InputError
+from fmi_pd.fmi import REAL_TYPES
+from fmi_pd.tables import Table
 
 __all__ = ["PlantMapping", "mapping_from_table", "check_mapping", "propose_mapping"]
 
-_REAL = {"Real", "Float64"}  # FMI 2.0 Real, FMI 3.0 Float64: what the master and probing read
 # inputs that by their name are disturbances (d of eq. 1, an operator's force Fe of eq. 74)
 _DISTURBANCE = re.compile(r"d\d*|dist\w*|disturbance\w*|Fe\d*|F_e\d*")
-_KEYS = {"fmu", "interface", "u", "d", "y", "dy", "jacobian", "gravity", "uncertain",
-         "parameters", "feedthrough"}
+_KEYS = {"fmu", "u", "d", "y", "dy", "jacobian", "gravity", "uncertain", "parameters",
+         "feedthrough"}
 
 
 @dataclass(frozen=True)
@@ -52,7 +52,6 @@ class PlantMapping:
     gravity: tuple[str, ...] = ()
     uncertain: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     parameters: Mapping[str, float] = field(default_factory=dict)
-    interface: str | None = None
     feedthrough: bool | None = None
     where: str = "[plant]"
 
@@ -67,62 +66,38 @@ class PlantMapping:
         return len(self.u)
 
 
-def _names(table: Mapping, key: str, where: str) -> tuple[str, ...]:
-    value = table.get(key, [])
-    if isinstance(value, str):
-        value = [value]
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise InputError(f"{where} {key}: must be a list of variable names")
-    return tuple(value)
+def mapping_from_table(table: Table | Mapping, where: str = "[plant]") -> PlantMapping:
+    """Read a ``[plant]`` table; errors name the file, the table and the key.
 
-
-def _number(value: object, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"{where}: must be a finite number, got {value!r}")
-    return float(value)
-
-
-def mapping_from_table(table: Mapping, where: str = "[plant]") -> PlantMapping:
-    """Read a ``[plant]`` table (already parsed from TOML); errors name the field."""
-    if not isinstance(table, Mapping):
-        raise InputError(f"{where}: must be a table")
-    unknown = sorted(set(table) - _KEYS)
-    if unknown:
-        raise InputError(f"{where}: unknown key '{unknown[0]}' (allowed: {', '.join(sorted(_KEYS))})")
-    fmu = table.get("fmu")
-    if not isinstance(fmu, str) or not fmu:
-        raise InputError(f"{where} fmu: missing (an .fmu path or a built-in plant name)")
-    interface = table.get("interface")
-    if interface not in (None, "ModelExchange", "CoSimulation"):
-        raise InputError(f"{where} interface: must be 'ModelExchange' or 'CoSimulation', got {interface!r}")
-    feedthrough = table.get("feedthrough")
-    if feedthrough is not None and not isinstance(feedthrough, bool):
-        raise InputError(f"{where} feedthrough: must be true or false, got {feedthrough!r}")
-    u, y, dy = (_names(table, k, where) for k in ("u", "y", "dy"))
+    Parameters
+    ----------
+    table : Table or mapping
+        The table (a plain mapping is read as the table `where` of no file).
+    """
+    if not isinstance(table, Table):
+        table = Table(table, "", where.strip("[]")) if isinstance(table, Mapping) else \
+            Table(table, "", "plant")
+    table.allow(_KEYS)
+    table.str("fmu")
+    if not table.get("fmu"):
+        raise table.error("fmu", "missing (an .fmu path or a built-in plant name)")
+    feedthrough = table.bool("feedthrough", None)
+    u, y, dy = (table.strings(k) for k in ("u", "y", "dy"))
     if not u:
-        raise InputError(f"{where} u: at least one control input is needed")
+        raise table.error("u", "at least one control input is needed")
     if not y:
-        raise InputError(f"{where} y: at least one controlled output is needed")
+        raise table.error("y", "at least one controlled output is needed")
     if dy and len(dy) != len(y):
-        raise InputError(f"{where} dy: {len(dy)} rates for {len(y)} outputs y")
-    jacobian = _names(table, "jacobian", where)
+        raise table.error("dy", f"{len(dy)} rates for {len(y)} outputs y")
+    jacobian = table.strings("jacobian")
     if jacobian and len(jacobian) != len(y) ** 2:
-        raise InputError(f"{where} jacobian: {len(jacobian)} names, {len(y) ** 2} needed (m*m, row-major)")
-    uncertain = {}
-    for name, bounds in dict(table.get("uncertain", {})).items():
-        here = f"{where} uncertain.{name}"
-        if not isinstance(bounds, list) or len(bounds) != 2:
-            raise InputError(f"{here}: must be [min, max]")
-        low, high = (_number(b, here) for b in bounds)
-        if low > high:
-            raise InputError(f"{here}: min {low:g} is greater than max {high:g}")
-        uncertain[name] = (low, high)
-    parameters = {name: _number(value, f"{where} parameters.{name}")
-                  for name, value in dict(table.get("parameters", {})).items()}
-    return PlantMapping(fmu=fmu, u=u, y=y, dy=dy, d=_names(table, "d", where), jacobian=jacobian,
-                        gravity=_names(table, "gravity", where), uncertain=uncertain,
-                        parameters=parameters, interface=interface, feedthrough=feedthrough,
-                        where=where)
+        raise table.error("jacobian", f"{len(jacobian)} names, {len(y) ** 2} needed "
+                                      f"(m*m, row-major)")
+    return PlantMapping(fmu=table.str("fmu"), u=u, y=y, dy=dy, d=table.strings("d"),
+                        jacobian=jacobian, gravity=table.strings("gravity"),
+                        uncertain=table.intervals_by_name("uncertain"),
+                        parameters=table.numbers_by_name("parameters"),
+                        feedthrough=feedthrough, where=table.where)
 
 
 def _role(variable) -> str:
@@ -140,7 +115,7 @@ def check_mapping(mapping: PlantMapping, md: ModelDescription) -> None:
         if name not in by_name:
             raise InputError(f"{where} {key}: {md.modelName} has no variable {name!r}")
         variable = by_name[name]
-        if variable.type not in _REAL:
+        if variable.type not in REAL_TYPES:
             raise InputError(f"{where} {key}: {name!r} is {variable.type}, a Real (FMI 2.0) "
                              f"or Float64 (FMI 3.0) is needed")
         return variable
@@ -195,7 +170,7 @@ def _toml_string(name: str) -> str:
 
 def propose_mapping(md: ModelDescription, fmu: str) -> str:
     """A draft ``[plant]`` table for `md`, as TOML text with comments for the user to edit."""
-    reals = [v for v in md.modelVariables if v.type in _REAL]
+    reals = [v for v in md.modelVariables if v.type in REAL_TYPES]
     inputs = [v.name for v in reals if v.causality == "input" and v.variability == "continuous"]
     disturbances = [n for n in inputs if _DISTURBANCE.fullmatch(n)]
     inputs = [n for n in inputs if n not in disturbances]

@@ -47,23 +47,18 @@ receive. Building and running the loop is :mod:`fmi_pd.scenario.runs`.
 
 from __future__ import annotations
 
-import math
 import re
-import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
 
 from fmi_pd.errors import InputError
 from fmi_pd.plant.mapping import PlantMapping, mapping_from_table
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from fmi_pd.tables import REQUIRED, Table, load_toml
 
 __all__ = ["Scenario", "Check", "DesignSpec", "ReferenceSpec", "load_scenario",
-           "scenario_from_dict", "CHECK_KINDS", "REFERENCE_KINDS", "DESIGN_FORMS"]
+           "scenario_from_dict", "CHECK_KINDS", "REFERENCE_KINDS", "DESIGN_FORMS",
+           "MAX_STEPS", "MAX_SAMPLES", "MAX_RHO_POINTS"]
 
 #: ``max``: max over time <= bound; ``final``: the last value <= bound; ``diverges``: the max
 #: exceeds ``threshold`` (or the run stops); ``settles``: below ``threshold`` for good from a
@@ -111,7 +106,7 @@ class DesignSpec:
     weights: tuple[float, ...] = ()
     G0: tuple = ()
     g: float | None = None
-    region: Mapping[str, Any] = field(default_factory=dict)
+    region: Mapping[str, Any] = field(default_factory=dict)  # t: float or (t0, t1); y, dy: ranges
     samples: int = 512
     seed: int = 0
     rho_max: float = 100.0
@@ -171,249 +166,190 @@ class Scenario:
         return (self.path.parent / relative).resolve()
 
 
-# ------------------------------------------------------------------- helpers --
-
-def _check_keys(where: str, table: Mapping, allowed: set[str]) -> None:
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise InputError(f"{where}: unknown key '{unknown[0]}' (allowed: {', '.join(sorted(allowed))})")
-
-
-def _table(where: str, data: Mapping, key: str, required: bool = False) -> Mapping:
-    value = data.get(key)
-    if value is None:
-        if required:
-            raise InputError(f"{where}: missing table [{key}]")
-        return {}
-    if not isinstance(value, Mapping):
-        raise InputError(f"{where}: [{key}] must be a table")
-    return value
-
-
-def _float(where: str, table: Mapping, key: str, default: float | None = None,
-           positive: bool = False) -> float:
-    if key not in table:
-        if default is None:
-            raise InputError(f"{where}: missing key '{key}'")
-        return default
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"{where}: '{key}' must be a finite number, got {value!r}")
-    if positive and value <= 0:
-        raise InputError(f"{where}: '{key}' must be > 0, got {value!r}")
-    return float(value)
-
-
-def _int(where: str, table: Mapping, key: str, default: int) -> int:
-    value = table.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise InputError(f"{where}: '{key}' must be an integer, got {value!r}")
-    return value
-
-
-def _str(where: str, table: Mapping, key: str, default: str | None = None,
-         choices: tuple[str, ...] | None = None) -> str:
-    if key not in table:
-        if default is None:
-            raise InputError(f"{where}: missing key '{key}'")
-        return default
-    value = table[key]
-    if not isinstance(value, str):
-        raise InputError(f"{where}: '{key}' must be a string, got {value!r}")
-    if choices and value not in choices:
-        raise InputError(f"{where}: '{key}' must be one of {', '.join(choices)}, got {value!r}")
-    return value
-
-
-def _numbers(where: str, table: Mapping, key: str) -> tuple[float, ...]:
-    value = table.get(key, [])
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        value = [value]
-    if not isinstance(value, list) or not all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
-        raise InputError(f"{where}: '{key}' must be a list of numbers")
-    return tuple(float(v) for v in value)
-
-
-def _strings(where: str, table: Mapping, key: str) -> tuple[str, ...]:
-    value = table.get(key, [])
-    if isinstance(value, str):
-        value = [value]
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise InputError(f"{where}: '{key}' must be a string or a list of strings")
-    return tuple(value)
-
-
-def _matrix(where: str, value: Any) -> tuple:
-    if not isinstance(value, list) or not value:
-        raise InputError(f"{where}: must be a non-empty list")
-    rows = [row if isinstance(row, list) else [row] for row in value]
-    for row in rows:
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in row):
-            raise InputError(f"{where}: must hold numbers only")
-    if len({len(row) for row in rows}) != 1:
-        raise InputError(f"{where}: rows of different lengths")
-    return tuple(tuple(float(v) for v in row) for row in rows)
-
-
 # ------------------------------------------------------------------- tables --
 
-def _reference(where: str, table: Mapping, m: int) -> ReferenceSpec:
-    _check_keys(where, table, _REFERENCE)
-    kind = _str(where, table, "kind", choices=REFERENCE_KINDS)
+#: Sizes beyond which a scenario cannot be right (they would take days or terabytes).
+MAX_STEPS = 100_000_000
+MAX_SAMPLES = 1_000_000
+MAX_RHO_POINTS = 100_000
+
+
+def _reference(table: Table, m: int) -> ReferenceSpec:
+    table.allow(_REFERENCE)
+    kind = table.str("kind", choices=REFERENCE_KINDS)
     spec: dict[str, Any] = {"kind": kind,
-                            "time_scale": _float(where, table, "time_scale", 1.0, positive=True),
-                            "left_extension": _float(where, table, "left_extension", 0.0)}
+                            "time_scale": table.float("time_scale", 1.0, positive=True),
+                            "left_extension": table.float("left_extension", 0.0, minimum=0.0)}
     if "left_start" in table:
-        spec["left_start"] = _numbers(where, table, "left_start")
+        spec["left_start"] = table.floats("left_start", length=m)
     if kind == "expression":
         for key in ("r", "dr", "ddr"):
-            spec[key] = _strings(where, table, key)
+            spec[key] = table.strings(key)
             if spec[key] and len(spec[key]) != m:
-                raise InputError(f"{where}: '{key}' has {len(spec[key])} expressions for m = {m}")
+                raise table.error(key, f"{len(spec[key])} expressions for m = {m}")
         if not spec["r"]:
-            raise InputError(f"{where}: missing key 'r' (one expression of t per output)")
+            raise table.error("r", "missing (one expression of t per output)")
     elif kind in ("bessel", "spline"):
-        spec["times"] = _numbers(where, table, "times")
+        spec["times"] = table.floats("times", REQUIRED)
         if len(spec["times"]) < 2 or any(b <= a for a, b in zip(spec["times"], spec["times"][1:])):
-            raise InputError(f"{where}: 'times' must be at least 2 strictly increasing numbers")
-        values = _matrix(f"{where} values", table.get("values"))
+            raise table.error("times", "must be at least 2 strictly increasing numbers")
+        values = table.matrix("values")
         if len(values) != len(spec["times"]) or len(values[0]) != m:
-            raise InputError(f"{where}: 'values' must have {len(spec['times'])} rows of {m} "
-                             f"(one per time, one column per output)")
+            raise table.error("values", f"must have {len(spec['times'])} rows of {m} (one per "
+                                        f"time, one column per output)")
         spec["values"] = values
         if kind == "bessel":
-            spec["omega_b"] = _float(where, table, "omega_b", positive=True)
+            spec["omega_b"] = table.float("omega_b", positive=True)
         else:
-            spec["degree"] = _int(where, table, "degree", 3)
-            if spec["degree"] not in (2, 3):
-                raise InputError(f"{where}: 'degree' must be 2 or 3")
+            spec["degree"] = table.int("degree", 3, minimum=2, maximum=3)
     else:
-        spec["value"] = _numbers(where, table, "value")
-        if len(spec["value"]) != m:
-            raise InputError(f"{where}: 'value' must have {m} numbers")
+        spec["value"] = table.floats("value", REQUIRED, length=m)
     return ReferenceSpec(**spec)
 
 
-def _design(where: str, table: Mapping) -> DesignSpec:
-    _check_keys(where, table, _DESIGN)
+def _ranges(table: Table, key: str, m: int) -> Any:
+    """A region's ``y`` or ``dy``: one ``[min, max]`` for all, or one per output."""
+    value = table.get(key)
+    if value is None:
+        return None
+    if isinstance(value, list) and value and all(isinstance(v, list) for v in value):
+        if len(value) != m:
+            raise table.error(key, f"{len(value)} ranges for m = {m} outputs")
+        return tuple(table.interval(key, v) for v in value)
+    return table.interval(key, value)
+
+
+def _region(table: Table, m: int) -> dict[str, Any]:
+    table.allow({"t", "y", "dy"})
+    region: dict[str, Any] = {}
+    if "t" in table:
+        t = table.get("t")
+        region["t"] = table.interval("t", t) if isinstance(t, list) else table.float("t")
+    for key in ("y", "dy"):
+        ranges = _ranges(table, key, m)
+        if ranges is not None:
+            region[key] = ranges
+    return region
+
+
+def _design(table: Table, m: int) -> DesignSpec:
+    table.allow(_DESIGN)
     spec: dict[str, Any] = {
-        "form": _str(where, table, "form", choices=DESIGN_FORMS),
-        "a": _float(where, table, "a", positive=True),
-        "samples": _int(where, table, "samples", 512),
-        "seed": _int(where, table, "seed", 0),
-        "rho_max": _float(where, table, "rho_max", 100.0, positive=True),
-        "n_rho": _int(where, table, "n_rho", 50),
-        "compensation": _str(where, table, "compensation", "none", ("none", "gravity")),
-        "velocity_noise": _float(where, table, "velocity_noise", 0.0),
-        "structure": _str(where, table, "structure", "vertex", ("vertex", "sampled")),
+        "form": table.str("form", choices=DESIGN_FORMS),
+        "a": table.float("a", positive=True),
+        "samples": table.int("samples", 512, minimum=1, maximum=MAX_SAMPLES),
+        "seed": table.int("seed", 0, minimum=0),
+        "rho_max": table.float("rho_max", 100.0, positive=True),
+        "n_rho": table.int("n_rho", 50, minimum=3, maximum=MAX_RHO_POINTS),
+        "compensation": table.str("compensation", "none", ("none", "gravity")),
+        "velocity_noise": table.float("velocity_noise", 0.0, minimum=0.0),
+        "structure": table.str("structure", "vertex", ("vertex", "sampled")),
     }
     if "g" in table:
-        spec["g"] = _float(where, table, "g")
+        spec["g"] = table.float("g")
+        if spec["g"] == 0:
+            raise table.error("g", "must not be 0")
     if "tf" in table:
-        spec["tf"] = _float(where, table, "tf", positive=True)
+        spec["tf"] = table.float("tf", positive=True)
     if spec["form"] == "diagonal":
-        spec["weights"] = _numbers(where, table, "weights")
-        if not spec["weights"]:
-            raise InputError(f"{where}: form 'diagonal' needs 'weights'")
+        spec["weights"] = table.floats("weights", REQUIRED, length=m)
     if spec["form"] == "constant":
-        spec["G0"] = _matrix(f"{where} G0", table.get("G0"))
-    region = _table(where, table, "region")
-    _check_keys(f"{where} region", region, {"t", "y", "dy"})
-    spec["region"] = dict(region)
-    disturbance = {}
-    for name, bounds in dict(_table(where, table, "disturbance")).items():
-        low, high = _numbers(f"{where} disturbance.{name}", {"b": bounds}, "b")
-        disturbance[name] = (low, high)
-    spec["disturbance"] = disturbance
+        spec["G0"] = table.matrix("G0")
+    spec["region"] = _region(table.table("region"), m)
+    disturbance = table.table("disturbance")
+    spec["disturbance"] = {name: disturbance.interval(name) for name in disturbance.keys()}
     return DesignSpec(**spec)
 
 
-def _check(where: str, table: Mapping, index: int) -> Check:
-    _check_keys(where, table, _CHECK)
+def _check(table: Table, index: int) -> Check:
+    table.allow(_CHECK)
     bound = table.get("bound")
     if isinstance(bound, str):
         if bound not in ("theorem2.e", "theorem2.de"):
-            raise InputError(f"{where}: 'bound' must be a number, 'theorem2.e' or 'theorem2.de'")
+            raise table.error("bound", "must be a number, 'theorem2.e' or 'theorem2.de'")
     elif bound is not None:
-        bound = _float(where, table, "bound")
-    kind = _str(where, table, "kind", "max", CHECK_KINDS)
+        bound = table.float("bound")
+    kind = table.str("kind", "max", CHECK_KINDS)
     threshold = None
     if kind == "diverges":
-        bound = _float(where, table, "threshold", 1e3, positive=True)
+        bound = table.float("threshold", 1e3, positive=True)
     elif bound is None:
-        raise InputError(f"{where}: missing key 'bound'")
+        raise table.error("bound", "missing")
     elif kind == "settles":
         if "threshold" not in table:
-            raise InputError(f"{where}: missing key 'threshold' (the level the signal must "
-                             f"stay below, from a time <= 'bound' seconds)")
-        threshold = _float(where, table, "threshold", positive=True)
+            raise table.error("threshold", "missing (the level the signal must stay below, "
+                                           "from a time <= 'bound' seconds)")
+        threshold = table.float("threshold", positive=True)
         if isinstance(bound, str):
-            raise InputError(f"{where}: 'bound' of a settles check is a time in seconds")
+            raise table.error("bound", "of a settles check is a time in seconds")
     elif "threshold" in table:
-        raise InputError(f"{where}: 'threshold' is only for checks of kind 'diverges' or "
-                         f"'settles'")
-    signal = _strings(where, table, "signal")
+        raise table.error("threshold", "only for checks of kind 'diverges' or 'settles'")
+    signal = table.strings("signal")
     if not signal:
-        raise InputError(f"{where}: missing key 'signal'")
-    return Check(name=_str(where, table, "name", f"check {index + 1}"), signal=signal, kind=kind,
-                 bound=bound, after=_float(where, table, "after", 0.0),
-                 expect=_str(where, table, "expect", "hold", ("hold", "violate")),
+        raise table.error("signal", "missing")
+    return Check(name=table.str("name", f"check {index + 1}"), signal=signal, kind=kind,
+                 bound=bound, after=table.float("after", 0.0),
+                 expect=table.str("expect", "hold", ("hold", "violate")),
                  threshold=threshold)
+
+
+def _blocks(top: Table) -> dict[str, dict[str, Any]]:
+    blocks = {}
+    table = top.table("blocks")
+    for name in table.keys():
+        block = table.table(name)
+        block.str("type")
+        if name in ("plant", "ref"):
+            taken = "plant" if name == "plant" else "reference"
+            raise block.error(None, f"the name is taken by [{taken}]")
+        blocks[name] = dict(block.data)
+    return blocks
 
 
 def scenario_from_dict(data: Mapping, path: Path) -> Scenario:
     """Validate parsed TOML `data` of the scenario file `path` into a :class:`Scenario`."""
-    where = str(path)
-    _check_keys(where, data, _TOP)
-    head = _table(where, data, "scenario", required=True)
-    _check_keys(f"{where} [scenario]", head, _SCENARIO)
-    plant_table = dict(_table(where, data, "plant", required=True))
-    kind = _str(f"{where} [plant]", plant_table, "kind", "CS", ("CS", "ME"))
-    start = plant_table.pop("start", {})
-    plant_table.pop("kind", None)
-    if not isinstance(start, Mapping):
-        raise InputError(f"{where} [plant]: 'start' must be a table of name = value")
-    start = {k: _float(f"{where} [plant] start", start, k) for k in start}
-    plant = mapping_from_table(plant_table, where=f"{where} [plant]")
+    top = Table(data, path)
+    top.allow(_TOP)
+    head = top.table("scenario", required=True)
+    head.allow(_SCENARIO)
+    plant_table = top.table("plant", required=True)
+    kind = plant_table.str("kind", "CS", ("CS", "ME"))
+    start = plant_table.numbers_by_name("start")
+    plant = mapping_from_table(Table({k: v for k, v in plant_table.data.items()
+                                      if k not in ("kind", "start")}, path, "plant"))
 
-    reference = None
-    if "reference" in data:
-        reference = _reference(f"{where} [reference]", _table(where, data, "reference"), plant.m)
-    blocks = {}
-    for name, table in dict(_table(where, data, "blocks")).items():
-        if not isinstance(table, Mapping) or not isinstance(table.get("type"), str):
-            raise InputError(f"{where} [blocks.{name}]: must be a table with a 'type'")
-        if name in ("plant", "ref"):
-            raise InputError(f"{where} [blocks.{name}]: the name is taken by [{'plant' if name == 'plant' else 'reference'}]")
-        blocks[name] = dict(table)
-    connect = dict(_table(where, data, "connect"))
-    for target, source in connect.items():
+    stop_time = head.float("stop_time", positive=True)
+    step = head.float("step", positive=True)
+    if step > stop_time:
+        raise head.error("step", f"{step:g} is longer than the run (stop_time = {stop_time:g})")
+    if stop_time / step > MAX_STEPS:
+        raise head.error("step", f"stop_time / step = {stop_time / step:.3g} steps; more than "
+                                 f"{MAX_STEPS:.0e} cannot be right")
+    reference = _reference(top.table("reference"), plant.m) if "reference" in top else None
+    connect_table = top.table("connect")
+    for target in connect_table.keys():
+        source = connect_table.get(target)
         if not (isinstance(source, str) or (isinstance(source, list)
                                             and all(isinstance(s, str) for s in source))):
-            raise InputError(f"{where} [connect] {target!r}: must be 'block.port' or a list of them")
-    design = _design(f"{where} [design]", _table(where, data, "design")) if "design" in data else None
-    check_tables = data.get("check", [])
-    if not isinstance(check_tables, list):
-        raise InputError(f"{where}: [[check]] must be an array of tables")
-    checks = tuple(_check(f"{where} [[check]] #{i + 1}", t, i) for i, t in enumerate(check_tables))
+            raise connect_table.error(f"{target!r}", "must be 'block.port' or a list of them")
+    design = _design(top.table("design"), plant.m) if "design" in top else None
+    checks = tuple(_check(t, i) for i, t in enumerate(top.tables("check")))
     if any(isinstance(c.bound, str) for c in checks) and design is None:
-        raise InputError(f"{where} [[check]]: a 'theorem2' bound needs a [design] table")
-    paper = dict(_table(where, data, "paper"))
-    for key in paper:
+        raise InputError(f"{path} [[check]]: a 'theorem2' bound needs a [design] table")
+    paper = top.table("paper")
+    for key in paper.keys():
         if not _PAPER_KEY.fullmatch(key):
-            raise InputError(f"{where} [paper]: key {key!r} is not 'max:COLUMN', 'final:COLUMN', "
-                             f"'design:QUANTITY' or 'ratio:max:COLUMN/SCENARIO'")
-    paper_values = {k: _float(f"{where} [paper]", paper, k) for k in paper}
+            raise paper.error(f"{key!r}", "is not 'max:COLUMN', 'final:COLUMN', "
+                                          "'design:QUANTITY' or 'ratio:max:COLUMN/SCENARIO'")
+    paper_values = {k: paper.float(k) for k in paper.keys()}
     return Scenario(
-        path=path, title=_str(f"{where} [scenario]", head, "title", path.stem),
-        paper=_str(f"{where} [scenario]", head, "paper", ""),
-        stop_time=_float(f"{where} [scenario]", head, "stop_time", positive=True),
-        step=_float(f"{where} [scenario]", head, "step", positive=True),
-        integrator=_str(f"{where} [scenario]", head, "integrator", "rk4", ("rk4", "euler")),
-        seed=_int(f"{where} [scenario]", head, "seed", 0),
-        plant=plant, plant_kind=kind, plant_start=start, reference=reference, blocks=blocks,
-        connect=connect, design=design, checks=checks, paper_values=paper_values)
+        path=path, title=head.str("title", path.stem), paper=head.str("paper", ""),
+        stop_time=stop_time, step=step,
+        integrator=head.str("integrator", "rk4", ("rk4", "euler")),
+        seed=head.int("seed", 0, minimum=0),
+        plant=plant, plant_kind=kind, plant_start=start, reference=reference,
+        blocks=_blocks(top), connect=dict(connect_table.data), design=design, checks=checks,
+        paper_values=paper_values)
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -421,8 +357,4 @@ def load_scenario(path: str | Path) -> Scenario:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such scenario file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML: {exc}") from None
-    return scenario_from_dict(data, path.resolve())
+    return scenario_from_dict(load_toml(path), path.resolve())
