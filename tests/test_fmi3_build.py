@@ -76,10 +76,11 @@ def test_fmi3_fmu_layout_and_capabilities(builds, model):
     with zipfile.ZipFile(fmu) as archive:
         names = set(archive.namelist())
     assert f"binaries/{platform_tuple}/{model}.so" in names
-    for source in ("framework3.c", "fmi3_api.h", "fmi_pd_model.h", "model.c", "model.toml",
+    for source in ("framework3.c", "fmi3Functions.h", "fmi3FunctionTypes.h",
+                   "fmi3PlatformTypes.h", "fmi_pd_model.h", "model.c", "model.toml",
                    "model_variables.c", "model_variables.h", "buildDescription.xml"):
         assert f"sources/{source}" in names
-    assert "sources/framework.c" not in names and "sources/fmi2_api.h" not in names
+    assert "sources/framework.c" not in names and "sources/fmi2Functions.h" not in names
 
     md = read_model_description(str(fmu))
     assert md.fmiVersion == "3.0"
@@ -126,11 +127,12 @@ def test_fmi2_build_is_unchanged_by_the_fmi3_files(builds):
     """An FMI 2.0 FMU holds exactly the FMI 2.0 framework files and the shared numerics."""
     with zipfile.ZipFile(builds["AGV", "2.0"]) as archive:
         names = set(archive.namelist())
-    assert names == {"modelDescription.xml", "binaries/linux64/AGV.so", "sources/fmi2_api.h",
-                     "sources/fmi_pd_model.h", "sources/framework.c", "sources/model.c",
-                     "sources/model_support.c", "sources/model_support.h",
-                     "sources/model.toml", "sources/model_variables.c",
-                     "sources/model_variables.h"}
+    assert names == {"modelDescription.xml", "binaries/linux64/AGV.so",
+                     "sources/fmi2Functions.h", "sources/fmi2FunctionTypes.h",
+                     "sources/fmi2TypesPlatform.h", "sources/fmi_pd_model.h",
+                     "sources/framework.c", "sources/model.c", "sources/model_support.c",
+                     "sources/model_support.h", "sources/model.toml",
+                     "sources/model_variables.c", "sources/model_variables.h"}
     assert read_model_description(str(builds["AGV", "2.0"])).guid == source_guid("AGV")
     assert source_guid("AGV") == source_guid("AGV", "2.0") != source_guid("AGV", "3.0")
 

@@ -34,7 +34,8 @@ def test_fmu_holds_binary_sources_and_both_interfaces(plant_fmus, model):
         names = set(archive.namelist())
     assert f"binaries/linux64/{model}.so" in names
     for source in ("framework.c", "model.c", "model_variables.c", "model_variables.h",
-                   "fmi2_api.h", "fmi_pd_model.h"):
+                   "fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h",
+                   "fmi_pd_model.h"):
         assert f"sources/{source}" in names
     md = read_model_description(str(plant_fmus[model]))
     assert md.modelExchange.modelIdentifier == md.coSimulation.modelIdentifier == model

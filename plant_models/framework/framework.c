@@ -6,11 +6,14 @@
  * sequence of the standard's state machines (a call in the wrong state returns fmi2Error and
  * logs why), value-reference checks, NaN/Inf checks naming the variable, fixed-step RK4
  * sub-stepping for doStep, FMU states and their serialization, and directional derivatives by
- * central differences. This file is the FMI 2.0 surface over it: the types, names and
- * statuses of FMI 2.0, its modes, its logger and memory callbacks, and the functions only
- * FMI 2.0 has.
+ * central differences. This file is the FMI 2.0 surface over it: the names and statuses of
+ * FMI 2.0, its modes, its logger and memory callbacks, and the functions only FMI 2.0 has.
+ *
+ * The types and the function declarations are those of the standard's own header
+ * fmi2Functions.h (the build takes it from fmpy), which also marks every FMI function for
+ * export: built with -fvisibility=hidden, the library exports the FMI API and nothing else.
  */
-#include "fmi2_api.h"
+#include "fmi2Functions.h"
 #include "fmi_pd_model.h"
 #include "model_support.h"
 
@@ -96,9 +99,9 @@ const FmiVersion fmi_version = {
 
 /* ------------------------------------------------------------- common functions -- */
 
-const char *fmi2GetTypesPlatform(void) { return "default"; }
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 
-const char *fmi2GetVersion(void) { return "2.0"; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[])

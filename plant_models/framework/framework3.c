@@ -8,8 +8,12 @@
  * logs why), value-reference checks, NaN/Inf checks naming the variable, fixed-step RK4
  * sub-stepping for fmi3DoStep (the same code as for FMI 2.0, so both builds step
  * identically), FMU states and their serialization, and directional derivatives by central
- * differences. This file is the FMI 3.0 surface over it: the types, names and statuses of
- * FMI 3.0, its modes, its logger, and the functions only FMI 3.0 has.
+ * differences. This file is the FMI 3.0 surface over it: the names and statuses of FMI 3.0,
+ * its modes, its logger, and the functions only FMI 3.0 has.
+ *
+ * The types and the function declarations are those of the standard's own header
+ * fmi3Functions.h (the build takes it from fmpy), which also marks every FMI function for
+ * export: built with -fvisibility=hidden, the library exports the FMI API and nothing else.
  *
  * Value references are those of the FMI 2.0 build (0 .. N_VARIABLES - 1, all Float64); the
  * independent variable `time`, which FMI 3.0 requires to be declared, has value reference
@@ -20,7 +24,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 
-#include "fmi3_api.h"
+#include "fmi3Functions.h"
 #include "fmi_pd_model.h"
 #include "model_support.h"
 
@@ -102,7 +106,7 @@ const FmiVersion fmi_version = {
 
 /* ------------------------------------------------------------- common functions -- */
 
-const char *fmi3GetVersion(void) { return "3.0"; }
+const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[])

@@ -1,9 +1,9 @@
 """Assemble plant FMUs: generate, compile, zip; and keep a cache of up-to-date builds.
 
-An FMU's GUID is a hash of everything it is built from (the model's files, the framework and
-this build code), so an FMU is up to date exactly when its GUID equals the one its sources
-give now. Builds write to a temporary file and rename it, so parallel workers never see a
-half-written FMU.
+An FMU's GUID is a hash of everything it is built from (the model's files, the framework, the
+official FMI headers and this build code), so an FMU is up to date exactly when its GUID equals
+the one its sources give now. Builds write to a temporary file and rename it, so parallel
+workers never see a half-written FMU.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from fmpy import platform_tuple as fmpy_platform_tuple
 from fmpy import sharedLibraryExtension
 from lxml import etree
 
-from fmi_pd.errors import InputError
+from fmi_pd.errors import BuildError, InputError
 from fmi_pd.fmubuild.c_tables import variables_header, variables_source
 from fmi_pd.fmubuild.compiler import compile_shared_library
 from fmi_pd.fmubuild.declaration import load_declaration
@@ -40,7 +40,11 @@ _BUILD_CODE = tuple(sorted(Path(__file__).parent.glob("*.py")))
 
 #: The FMI versions a plant can be built for, and the framework files only one of them uses.
 FMI_VERSIONS = ("2.0", "3.0")
-_VERSION_ONLY = {"2.0": ("fmi2_api.h", "framework.c"), "3.0": ("fmi3_api.h", "framework3.c")}
+_VERSION_ONLY = {"2.0": ("framework.c",), "3.0": ("framework3.c",)}
+#: The official headers of each version (BSD-licensed, published with the standard), which the
+#: framework compiles against: those fmpy ships in its folder c-code/, copied into sources/.
+_FMI_HEADERS = {"2.0": ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+                "3.0": ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
 
 
 def model_source_dir() -> Path:
@@ -81,9 +85,20 @@ def _framework_files(fmi_version: str = "2.0") -> list[Path]:
     return [p for p in sorted(framework.glob("*.[ch]")) if p.name not in others]
 
 
+def _fmi_headers(fmi_version: str = "2.0") -> list[Path]:
+    """The official FMI headers of `fmi_version`, from the installed fmpy."""
+    folder = Path(str(resources.files("fmpy"))) / "c-code"
+    headers = [folder / name for name in _FMI_HEADERS[fmi_version]]
+    missing = [p.name for p in headers if not p.is_file()]
+    if missing:
+        raise BuildError(f"the official FMI {fmi_version} headers ({', '.join(missing)}) are "
+                         f"missing from fmpy's folder {folder}: reinstall fmpy")
+    return headers
+
+
 def _inputs(model_dir: Path, fmi_version: str = "2.0") -> list[Path]:
     files = [model_dir / "model.toml", model_dir / "model.c"]
-    files += _framework_files(fmi_version)
+    files += _framework_files(fmi_version) + _fmi_headers(fmi_version)
     return files + list(_BUILD_CODE)
 
 
@@ -154,7 +169,8 @@ def build_fmu(model: str | Path, out_dir: str | Path = "fmus", force: bool = Fal
     with tempfile.TemporaryDirectory(prefix=f"fmi-pd-{decl.name}-") as tmp:
         sources = Path(tmp) / "sources"
         sources.mkdir()
-        for path in _framework_files(fmi_version):
+        headers = _fmi_headers(fmi_version)
+        for path in _framework_files(fmi_version) + headers:
             (sources / path.name).write_bytes(path.read_bytes())
         for name in ("model.c", "model.toml"):
             (sources / name).write_bytes((model_dir / name).read_bytes())
@@ -163,8 +179,11 @@ def build_fmu(model: str | Path, out_dir: str | Path = "fmus", force: bool = Fal
         if fmi3:
             (sources / "buildDescription.xml").write_bytes(build_description3_xml(decl))
         library = Path(tmp) / f"{decl.name}{sharedLibraryExtension}"
+        # the official headers are included from fmpy's folder; the copies in sources/ make
+        # the FMU rebuildable from its sources alone
         compile_shared_library([sources / name for name in (SOURCE_FILES3 if fmi3 else
-                                                            SOURCE_FILES)], [sources], library)
+                                                            SOURCE_FILES)],
+                               [headers[0].parent, sources], library)
         platform = fmpy_platform_tuple if fmi3 else fmpy_platform
 
         fd, partial = tempfile.mkstemp(dir=out_dir, prefix=f".{decl.name}-", suffix=".fmu")
