@@ -6,8 +6,9 @@
  * sequence of the standard's state machines (a call in the wrong state returns fmi2Error and
  * logs why), value-reference checks, NaN/Inf checks naming the variable, fixed-step RK4
  * sub-stepping for doStep, FMU states and their serialization, and directional derivatives by
- * central differences. This file is the FMI 2.0 surface over it: the names and statuses of
- * FMI 2.0, its modes, its logger and memory callbacks, and the functions only FMI 2.0 has.
+ * central differences. This file is the FMI 2.0 surface over it: the statuses of FMI 2.0, its
+ * modes and the table of the states in which each function may be called, its logger and
+ * memory callbacks, and the functions only FMI 2.0 has.
  *
  * The types and the function declarations are those of the standard's own header
  * fmi2Functions.h (the build takes it from fmpy), which also marks every FMI function for
@@ -34,6 +35,54 @@ enum {
 #define READABLE (INITIALIZED | StepFailed | Terminated | ErrorState)
 #define SET_STATES (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepComplete)
 
+/* The states in which each function of an instance may be called, and ME_ONLY or CS_ONLY for
+   a function of one interface (see allowed()); BEGIN_FUNCTION(F) checks a call of F against
+   MASK_F. */
+#define MASK_fmi2SetDebugLogging ANY_BUT_FATAL
+#define MASK_fmi2SetupExperiment Instantiated
+#define MASK_fmi2EnterInitializationMode Instantiated
+#define MASK_fmi2ExitInitializationMode InitializationMode
+#define MASK_fmi2Terminate (EventMode | ContinuousTimeMode | StepComplete | StepFailed)
+#define MASK_fmi2Reset ANY_BUT_FATAL
+
+#define MASK_fmi2GetReal READABLE
+#define MASK_fmi2GetInteger READABLE
+#define MASK_fmi2GetBoolean READABLE
+#define MASK_fmi2GetString READABLE
+#define MASK_fmi2SetReal SET_STATES
+#define MASK_fmi2SetInteger SET_STATES
+#define MASK_fmi2SetBoolean SET_STATES
+#define MASK_fmi2SetString SET_STATES
+
+#define MASK_fmi2GetFMUstate ANY_BUT_FATAL
+#define MASK_fmi2SetFMUstate ANY_BUT_FATAL
+#define MASK_fmi2FreeFMUstate ANY_BUT_FATAL
+#define MASK_fmi2SerializedFMUstateSize ANY_BUT_FATAL
+#define MASK_fmi2SerializeFMUstate ANY_BUT_FATAL
+#define MASK_fmi2DeSerializeFMUstate ANY_BUT_FATAL
+#define MASK_fmi2GetDirectionalDerivative (INITIALIZED | StepFailed | Terminated)
+
+#define MASK_fmi2EnterEventMode (EventMode | ContinuousTimeMode | ME_ONLY)
+#define MASK_fmi2NewDiscreteStates (EventMode | ME_ONLY)
+#define MASK_fmi2EnterContinuousTimeMode (EventMode | ME_ONLY)
+#define MASK_fmi2CompletedIntegratorStep (ContinuousTimeMode | ME_ONLY)
+#define MASK_fmi2SetTime (EventMode | ContinuousTimeMode | ME_ONLY)
+#define MASK_fmi2SetContinuousStates (EventMode | ContinuousTimeMode | ME_ONLY)
+#define MASK_fmi2GetDerivatives (READABLE | ME_ONLY)
+#define MASK_fmi2GetEventIndicators (READABLE | ME_ONLY)
+#define MASK_fmi2GetContinuousStates (READABLE | ME_ONLY)
+#define MASK_fmi2GetNominalsOfContinuousStates (Instantiated | READABLE | ME_ONLY)
+
+#define MASK_fmi2SetRealInputDerivatives (InitializationMode | StepComplete)
+#define MASK_fmi2GetRealOutputDerivatives READABLE
+#define MASK_fmi2DoStep (StepComplete | CS_ONLY)
+#define MASK_fmi2CancelStep (StepComplete | StepFailed)
+#define MASK_fmi2GetStatus READABLE
+#define MASK_fmi2GetRealStatus READABLE
+#define MASK_fmi2GetIntegerStatus READABLE
+#define MASK_fmi2GetBooleanStatus READABLE
+#define MASK_fmi2GetStringStatus READABLE
+
 typedef struct {
     Instance shared; /* first: an fmi2Component is also an Instance */
     fmi2CallbackLogger logger;
@@ -45,12 +94,16 @@ typedef struct {
 /* The FMI 2.0 status of a result of the shared logic. */
 static fmi2Status fmi2_status(Status status) { return status == OK ? fmi2OK : fmi2Error; }
 
-#define REQUIRE(c, function, states, interfaces)                                             \
-    Instance *m = (Instance *)(c);                                                           \
-    if (!allowed(m, (function), (states), (interfaces))) return fmi2Error
+/* The start of FMI function F of instance `c`: `function` is F's name and `m` the instance;
+   a call that MASK_F does not allow logs why and returns fmi2Error. */
+#define BEGIN_FUNCTION(F)                                                                    \
+    const char *const function = #F;                                                         \
+    Instance *const m = (Instance *)c;                                                       \
+    if (!allowed(m, function, MASK_##F)) return fmi2Error
 
-#define REQUIRE_POINTER(p, function, what)                                                   \
-    if ((p) == NULL) return fmi2_status(null_argument(m, (function), (what)))
+/* A NULL argument `p` (`what`) of `function` is an error. */
+#define REQUIRE_POINTER(p, what)                                                             \
+    if ((p) == NULL) return fmi2_status(null_argument(m, function, (what)))
 
 /* ------------------------------------------------- what the shared logic needs -- */
 
@@ -106,9 +159,8 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[])
 {
-    REQUIRE(c, "fmi2SetDebugLogging", ANY_BUT_FATAL, ANY_INTERFACE);
-    return fmi2_status(
-        set_debug_logging(m, "fmi2SetDebugLogging", loggingOn, nCategories, categories));
+    BEGIN_FUNCTION(fmi2SetDebugLogging);
+    return fmi2_status(set_debug_logging(m, function, loggingOn, nCategories, categories));
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
@@ -155,39 +207,37 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Real tolerance, fmi2Real startTime,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
-    REQUIRE(c, "fmi2SetupExperiment", Instantiated, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi2SetupExperiment);
     (void)toleranceDefined;
     (void)tolerance;
-    return fmi2_status(
-        set_start_time(m, "fmi2SetupExperiment", startTime, stopTimeDefined, stopTime));
+    return fmi2_status(set_start_time(m, function, startTime, stopTimeDefined, stopTime));
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
-    REQUIRE(c, "fmi2EnterInitializationMode", Instantiated, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi2EnterInitializationMode);
     m->s.state = InitializationMode;
     return fmi2OK;
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
-    REQUIRE(c, "fmi2ExitInitializationMode", InitializationMode, ANY_INTERFACE);
-    if (exit_initialization(m, "fmi2ExitInitializationMode") != OK) return fmi2Error;
+    BEGIN_FUNCTION(fmi2ExitInitializationMode);
+    if (exit_initialization(m, function) != OK) return fmi2Error;
     m->s.state = m->type == MODEL_EXCHANGE ? EventMode : StepComplete;
     return fmi2OK;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
-    REQUIRE(c, "fmi2Terminate", EventMode | ContinuousTimeMode | StepComplete | StepFailed,
-            ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi2Terminate);
     m->s.state = Terminated;
     return fmi2OK;
 }
 
 fmi2Status fmi2Reset(fmi2Component c)
 {
-    REQUIRE(c, "fmi2Reset", ANY_BUT_FATAL, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi2Reset);
     reset_instance(m);
     return fmi2OK;
 }
@@ -197,24 +247,23 @@ fmi2Status fmi2Reset(fmi2Component c)
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[])
 {
-    REQUIRE(c, "fmi2GetReal", READABLE, ANY_INTERFACE);
-    return fmi2_status(get_reals(m, "fmi2GetReal", vr, nvr, value, nvr));
+    BEGIN_FUNCTION(fmi2GetReal);
+    return fmi2_status(get_reals(m, function, vr, nvr, value, nvr));
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[])
 {
-    REQUIRE(c, "fmi2SetReal", SET_STATES, ANY_INTERFACE);
-    return fmi2_status(set_reals(m, "fmi2SetReal", vr, nvr, value, nvr));
+    BEGIN_FUNCTION(fmi2SetReal);
+    return fmi2_status(set_reals(m, function, vr, nvr, value, nvr));
 }
 
 /* The plants have only Real variables: any other value reference is unknown. */
-static fmi2Status no_variables_of_type(fmi2Component c, const char *function,
-                                       const fmi2ValueReference vr[], size_t nvr, int states)
+static fmi2Status no_variables_of_type(const Instance *m, const char *function,
+                                       const fmi2ValueReference vr[], size_t nvr)
 {
-    REQUIRE(c, function, states, ANY_INTERFACE);
     if (nvr == 0) return fmi2OK;
-    REQUIRE_POINTER(vr, function, "the value-reference array");
+    REQUIRE_POINTER(vr, "the value-reference array");
     return fmi2_status(error(m, "%s: unknown value reference %u (this FMU has only Real "
                                 "variables)",
                              function, vr[0]));
@@ -224,14 +273,16 @@ static fmi2Status no_variables_of_type(fmi2Component c, const char *function,
     fmi2Status fmi2Get##Type(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,     \
                              fmi2##Type value[])                                             \
     {                                                                                        \
+        BEGIN_FUNCTION(fmi2Get##Type);                                                       \
         (void)value;                                                                         \
-        return no_variables_of_type(c, "fmi2Get" #Type, vr, nvr, READABLE);                  \
+        return no_variables_of_type(m, function, vr, nvr);                                   \
     }                                                                                        \
     fmi2Status fmi2Set##Type(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,     \
                              const fmi2##Type value[])                                       \
     {                                                                                        \
+        BEGIN_FUNCTION(fmi2Set##Type);                                                       \
         (void)value;                                                                         \
-        return no_variables_of_type(c, "fmi2Set" #Type, vr, nvr, SET_STATES);                \
+        return no_variables_of_type(m, function, vr, nvr);                                   \
     }
 
 GET_SET_NONE(Integer)
@@ -242,42 +293,40 @@ GET_SET_NONE(String)
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
-    REQUIRE(c, "fmi2GetFMUstate", ANY_BUT_FATAL, ANY_INTERFACE);
-    return fmi2_status(get_fmu_state(m, "fmi2GetFMUstate", FMUstate));
+    BEGIN_FUNCTION(fmi2GetFMUstate);
+    return fmi2_status(get_fmu_state(m, function, FMUstate));
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 {
-    REQUIRE(c, "fmi2SetFMUstate", ANY_BUT_FATAL, ANY_INTERFACE);
-    return fmi2_status(set_fmu_state(m, "fmi2SetFMUstate", FMUstate));
+    BEGIN_FUNCTION(fmi2SetFMUstate);
+    return fmi2_status(set_fmu_state(m, function, FMUstate));
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
-    REQUIRE(c, "fmi2FreeFMUstate", ANY_BUT_FATAL, ANY_INTERFACE);
-    return fmi2_status(free_fmu_state(m, "fmi2FreeFMUstate", FMUstate));
+    BEGIN_FUNCTION(fmi2FreeFMUstate);
+    return fmi2_status(free_fmu_state(m, function, FMUstate));
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
 {
-    REQUIRE(c, "fmi2SerializedFMUstateSize", ANY_BUT_FATAL, ANY_INTERFACE);
-    return fmi2_status(serialized_size(m, "fmi2SerializedFMUstateSize", FMUstate, size));
+    BEGIN_FUNCTION(fmi2SerializedFMUstateSize);
+    return fmi2_status(serialized_size(m, function, FMUstate, size));
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
                                  fmi2Byte serializedState[], size_t size)
 {
-    REQUIRE(c, "fmi2SerializeFMUstate", ANY_BUT_FATAL, ANY_INTERFACE);
-    return fmi2_status(
-        serialize_state(m, "fmi2SerializeFMUstate", FMUstate, serializedState, size));
+    BEGIN_FUNCTION(fmi2SerializeFMUstate);
+    return fmi2_status(serialize_state(m, function, FMUstate, serializedState, size));
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
                                    size_t size, fmi2FMUstate *FMUstate)
 {
-    REQUIRE(c, "fmi2DeSerializeFMUstate", ANY_BUT_FATAL, ANY_INTERFACE);
-    return fmi2_status(
-        deserialize_state(m, "fmi2DeSerializeFMUstate", serializedState, size, FMUstate));
+    BEGIN_FUNCTION(fmi2DeSerializeFMUstate);
+    return fmi2_status(deserialize_state(m, function, serializedState, size, FMUstate));
 }
 
 /* ---------------------------------------------------- directional derivatives -- */
@@ -288,26 +337,24 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[])
 {
-    REQUIRE(c, "fmi2GetDirectionalDerivative", INITIALIZED | StepFailed | Terminated,
-            ANY_INTERFACE);
-    return fmi2_status(directional_derivative(m, "fmi2GetDirectionalDerivative", vUnknown_ref,
-                                              nUnknown, dvUnknown, nUnknown, vKnown_ref, nKnown,
-                                              dvKnown, nKnown));
+    BEGIN_FUNCTION(fmi2GetDirectionalDerivative);
+    return fmi2_status(directional_derivative(m, function, vUnknown_ref, nUnknown, dvUnknown,
+                                              nUnknown, vKnown_ref, nKnown, dvKnown, nKnown));
 }
 
 /* ------------------------------------------------------------- Model Exchange -- */
 
 fmi2Status fmi2EnterEventMode(fmi2Component c)
 {
-    REQUIRE(c, "fmi2EnterEventMode", EventMode | ContinuousTimeMode, MODEL_EXCHANGE);
+    BEGIN_FUNCTION(fmi2EnterEventMode);
     m->s.state = EventMode;
     return fmi2OK;
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
 {
-    REQUIRE(c, "fmi2NewDiscreteStates", EventMode, MODEL_EXCHANGE);
-    REQUIRE_POINTER(eventInfo, "fmi2NewDiscreteStates", "eventInfo");
+    BEGIN_FUNCTION(fmi2NewDiscreteStates);
+    REQUIRE_POINTER(eventInfo, "eventInfo");
     eventInfo->newDiscreteStatesNeeded = fmi2False; /* the plants have no events */
     eventInfo->terminateSimulation = fmi2False;
     eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
@@ -319,7 +366,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
 {
-    REQUIRE(c, "fmi2EnterContinuousTimeMode", EventMode, MODEL_EXCHANGE);
+    BEGIN_FUNCTION(fmi2EnterContinuousTimeMode);
     m->s.state = ContinuousTimeMode;
     return fmi2OK;
 }
@@ -328,50 +375,50 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
                                        fmi2Boolean *enterEventMode,
                                        fmi2Boolean *terminateSimulation)
 {
-    REQUIRE(c, "fmi2CompletedIntegratorStep", ContinuousTimeMode, MODEL_EXCHANGE);
+    BEGIN_FUNCTION(fmi2CompletedIntegratorStep);
     (void)noSetFMUStatePriorToCurrentPoint;
-    REQUIRE_POINTER(enterEventMode, "fmi2CompletedIntegratorStep", "enterEventMode");
-    REQUIRE_POINTER(terminateSimulation, "fmi2CompletedIntegratorStep", "terminateSimulation");
+    REQUIRE_POINTER(enterEventMode, "enterEventMode");
+    REQUIRE_POINTER(terminateSimulation, "terminateSimulation");
     *enterEventMode = fmi2False;
     *terminateSimulation = fmi2False;
-    return fmi2_status(update(m, "fmi2CompletedIntegratorStep"));
+    return fmi2_status(update(m, function));
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
 {
-    REQUIRE(c, "fmi2SetTime", EventMode | ContinuousTimeMode, MODEL_EXCHANGE);
-    return fmi2_status(set_time(m, "fmi2SetTime", time));
+    BEGIN_FUNCTION(fmi2SetTime);
+    return fmi2_status(set_time(m, function, time));
 }
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
 {
-    REQUIRE(c, "fmi2SetContinuousStates", ContinuousTimeMode | EventMode, MODEL_EXCHANGE);
-    return fmi2_status(set_continuous_states(m, "fmi2SetContinuousStates", x, nx));
+    BEGIN_FUNCTION(fmi2SetContinuousStates);
+    return fmi2_status(set_continuous_states(m, function, x, nx));
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
 {
-    REQUIRE(c, "fmi2GetDerivatives", READABLE, MODEL_EXCHANGE);
-    return fmi2_status(get_derivatives(m, "fmi2GetDerivatives", derivatives, nx));
+    BEGIN_FUNCTION(fmi2GetDerivatives);
+    return fmi2_status(get_derivatives(m, function, derivatives, nx));
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
 {
-    REQUIRE(c, "fmi2GetEventIndicators", READABLE, MODEL_EXCHANGE);
+    BEGIN_FUNCTION(fmi2GetEventIndicators);
     (void)eventIndicators;
-    return fmi2_status(no_event_indicators(m, "fmi2GetEventIndicators", ni));
+    return fmi2_status(no_event_indicators(m, function, ni));
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
 {
-    REQUIRE(c, "fmi2GetContinuousStates", READABLE, MODEL_EXCHANGE);
-    return fmi2_status(get_continuous_states(m, "fmi2GetContinuousStates", x, nx));
+    BEGIN_FUNCTION(fmi2GetContinuousStates);
+    return fmi2_status(get_continuous_states(m, function, x, nx));
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
 {
-    REQUIRE(c, "fmi2GetNominalsOfContinuousStates", Instantiated | READABLE, MODEL_EXCHANGE);
-    return fmi2_status(get_nominals(m, "fmi2GetNominalsOfContinuousStates", x_nominal, nx));
+    BEGIN_FUNCTION(fmi2GetNominalsOfContinuousStates);
+    return fmi2_status(get_nominals(m, function, x_nominal, nx));
 }
 
 /* --------------------------------------------------------------- Co-Simulation -- */
@@ -380,51 +427,51 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
                                        size_t nvr, const fmi2Integer order[],
                                        const fmi2Real value[])
 {
-    REQUIRE(c, "fmi2SetRealInputDerivatives", InitializationMode | StepComplete, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi2SetRealInputDerivatives);
     (void)vr;
     (void)order;
     (void)value;
     if (nvr == 0) return fmi2OK;
-    return fmi2_status(error(m, "fmi2SetRealInputDerivatives: this FMU does not interpolate "
-                                "inputs (canInterpolateInputs = false)"));
+    return fmi2_status(error(m, "%s: this FMU does not interpolate inputs "
+                                "(canInterpolateInputs = false)",
+                             function));
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                         size_t nvr, const fmi2Integer order[], fmi2Real value[])
 {
-    REQUIRE(c, "fmi2GetRealOutputDerivatives", READABLE, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi2GetRealOutputDerivatives);
     (void)vr;
     (void)order;
     (void)value;
-    return fmi2_status(no_output_derivatives(m, "fmi2GetRealOutputDerivatives", nvr));
+    return fmi2_status(no_output_derivatives(m, function, nvr));
 }
 
 /* Advance from the communication point by h with ceil(h / solver_step) equal RK4 substeps. */
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
-    REQUIRE(c, "fmi2DoStep", StepComplete, CO_SIMULATION);
+    BEGIN_FUNCTION(fmi2DoStep);
     (void)noSetFMUStatePriorToCurrentPoint;
-    return fmi2_status(do_step(m, "fmi2DoStep", currentCommunicationPoint, communicationStepSize));
+    return fmi2_status(do_step(m, function, currentCommunicationPoint, communicationStepSize));
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c)
 {
-    REQUIRE(c, "fmi2CancelStep", StepComplete | StepFailed, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi2CancelStep);
     return fmi2_status(
-        error(m, "fmi2CancelStep: doStep never runs asynchronously here; nothing to cancel"));
+        error(m, "%s: doStep never runs asynchronously here; nothing to cancel", function));
 }
 
 #define NO_KIND (-1) /* a status function of which no kind is provided */
 
 /* The checks of the status functions: `kind` must be the one `provided`, `value` where its
    status goes. */
-static fmi2Status status_of_kind(fmi2Component c, const char *function, fmi2StatusKind kind,
+static fmi2Status status_of_kind(const Instance *m, const char *function, fmi2StatusKind kind,
                                  int provided, const void *value)
 {
-    REQUIRE(c, function, READABLE, ANY_INTERFACE);
     if (provided != NO_KIND) {
-        REQUIRE_POINTER(value, function, "value");
+        REQUIRE_POINTER(value, "value");
     }
     if ((int)kind != provided)
         return fmi2_status(error(m, "%s: status kind %d is not provided", function, (int)kind));
@@ -433,32 +480,39 @@ static fmi2Status status_of_kind(fmi2Component c, const char *function, fmi2Stat
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
-    fmi2Status status = status_of_kind(c, "fmi2GetStatus", s, fmi2DoStepStatus, value);
-    if (status == fmi2OK)
-        *value = ((Instance *)c)->s.state == ErrorState ? fmi2Error : fmi2OK;
+    fmi2Status status;
+    BEGIN_FUNCTION(fmi2GetStatus);
+    status = status_of_kind(m, function, s, fmi2DoStepStatus, value);
+    if (status == fmi2OK) *value = m->s.state == ErrorState ? fmi2Error : fmi2OK;
     return status;
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
-    fmi2Status status = status_of_kind(c, "fmi2GetRealStatus", s, fmi2LastSuccessfulTime, value);
-    if (status == fmi2OK) *value = ((Instance *)c)->last_successful_time;
+    fmi2Status status;
+    BEGIN_FUNCTION(fmi2GetRealStatus);
+    status = status_of_kind(m, function, s, fmi2LastSuccessfulTime, value);
+    if (status == fmi2OK) *value = m->last_successful_time;
     return status;
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
 {
-    return status_of_kind(c, "fmi2GetIntegerStatus", s, NO_KIND, value);
+    BEGIN_FUNCTION(fmi2GetIntegerStatus);
+    return status_of_kind(m, function, s, NO_KIND, value);
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
-    fmi2Status status = status_of_kind(c, "fmi2GetBooleanStatus", s, fmi2Terminated, value);
+    fmi2Status status;
+    BEGIN_FUNCTION(fmi2GetBooleanStatus);
+    status = status_of_kind(m, function, s, fmi2Terminated, value);
     if (status == fmi2OK) *value = fmi2False;
     return status;
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
 {
-    return status_of_kind(c, "fmi2GetStringStatus", s, NO_KIND, value);
+    BEGIN_FUNCTION(fmi2GetStringStatus);
+    return status_of_kind(m, function, s, NO_KIND, value);
 }

@@ -8,8 +8,9 @@
  * logs why), value-reference checks, NaN/Inf checks naming the variable, fixed-step RK4
  * sub-stepping for fmi3DoStep (the same code as for FMI 2.0, so both builds step
  * identically), FMU states and their serialization, and directional derivatives by central
- * differences. This file is the FMI 3.0 surface over it: the names and statuses of FMI 3.0,
- * its modes, its logger, and the functions only FMI 3.0 has.
+ * differences. This file is the FMI 3.0 surface over it: the statuses of FMI 3.0, its modes
+ * and the table of the states in which each function may be called, its logger, and the
+ * functions only FMI 3.0 has.
  *
  * The types and the function declarations are those of the standard's own header
  * fmi3Functions.h (the build takes it from fmpy), which also marks every FMI function for
@@ -45,6 +46,90 @@ enum {
 #define READABLE (INITIALIZED | Terminated | ErrorState)
 #define SET_STATES (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepMode)
 
+/* The states in which each function of an instance may be called, and ME_ONLY or CS_ONLY for
+   a function of one interface (see allowed()); BEGIN_FUNCTION(F) checks a call of F against
+   MASK_F. */
+#define MASK_fmi3SetDebugLogging ANY_BUT_FATAL
+#define MASK_fmi3EnterInitializationMode Instantiated
+#define MASK_fmi3ExitInitializationMode InitializationMode
+#define MASK_fmi3EnterEventMode (ContinuousTimeMode | StepMode)
+#define MASK_fmi3Terminate (EventMode | ContinuousTimeMode | StepMode)
+#define MASK_fmi3Reset ANY_BUT_FATAL
+
+#define MASK_fmi3GetFloat32 READABLE
+#define MASK_fmi3GetFloat64 READABLE
+#define MASK_fmi3GetInt8 READABLE
+#define MASK_fmi3GetUInt8 READABLE
+#define MASK_fmi3GetInt16 READABLE
+#define MASK_fmi3GetUInt16 READABLE
+#define MASK_fmi3GetInt32 READABLE
+#define MASK_fmi3GetUInt32 READABLE
+#define MASK_fmi3GetInt64 READABLE
+#define MASK_fmi3GetUInt64 READABLE
+#define MASK_fmi3GetBoolean READABLE
+#define MASK_fmi3GetString READABLE
+#define MASK_fmi3GetBinary READABLE
+#define MASK_fmi3GetClock READABLE
+#define MASK_fmi3SetFloat32 SET_STATES
+#define MASK_fmi3SetFloat64 SET_STATES
+#define MASK_fmi3SetInt8 SET_STATES
+#define MASK_fmi3SetUInt8 SET_STATES
+#define MASK_fmi3SetInt16 SET_STATES
+#define MASK_fmi3SetUInt16 SET_STATES
+#define MASK_fmi3SetInt32 SET_STATES
+#define MASK_fmi3SetUInt32 SET_STATES
+#define MASK_fmi3SetInt64 SET_STATES
+#define MASK_fmi3SetUInt64 SET_STATES
+#define MASK_fmi3SetBoolean SET_STATES
+#define MASK_fmi3SetString SET_STATES
+#define MASK_fmi3SetBinary SET_STATES
+#define MASK_fmi3SetClock SET_STATES
+
+#define MASK_fmi3GetNumberOfVariableDependencies ANY_BUT_FATAL
+#define MASK_fmi3GetVariableDependencies ANY_BUT_FATAL
+
+#define MASK_fmi3GetFMUState ANY_BUT_FATAL
+#define MASK_fmi3SetFMUState ANY_BUT_FATAL
+#define MASK_fmi3FreeFMUState ANY_BUT_FATAL
+#define MASK_fmi3SerializedFMUStateSize ANY_BUT_FATAL
+#define MASK_fmi3SerializeFMUState ANY_BUT_FATAL
+#define MASK_fmi3DeserializeFMUState ANY_BUT_FATAL
+
+#define MASK_fmi3GetDirectionalDerivative (INITIALIZED | Terminated)
+#define MASK_fmi3GetAdjointDerivative ANY_BUT_FATAL
+
+#define MASK_fmi3EnterConfigurationMode (Instantiated | EventMode | StepMode)
+#define MASK_fmi3ExitConfigurationMode ConfigurationMode
+
+#define MASK_fmi3GetIntervalDecimal ANY_BUT_FATAL
+#define MASK_fmi3GetIntervalFraction ANY_BUT_FATAL
+#define MASK_fmi3GetShiftDecimal ANY_BUT_FATAL
+#define MASK_fmi3GetShiftFraction ANY_BUT_FATAL
+#define MASK_fmi3SetIntervalDecimal ANY_BUT_FATAL
+#define MASK_fmi3SetIntervalFraction ANY_BUT_FATAL
+#define MASK_fmi3SetShiftDecimal ANY_BUT_FATAL
+#define MASK_fmi3SetShiftFraction ANY_BUT_FATAL
+
+#define MASK_fmi3EvaluateDiscreteStates ANY_BUT_FATAL
+#define MASK_fmi3UpdateDiscreteStates EventMode
+
+#define MASK_fmi3EnterContinuousTimeMode (EventMode | ME_ONLY)
+#define MASK_fmi3CompletedIntegratorStep (ContinuousTimeMode | ME_ONLY)
+#define MASK_fmi3SetTime (EventMode | ContinuousTimeMode | ME_ONLY)
+#define MASK_fmi3SetContinuousStates (EventMode | ContinuousTimeMode | ME_ONLY)
+#define MASK_fmi3GetContinuousStateDerivatives (READABLE | ME_ONLY)
+#define MASK_fmi3GetEventIndicators (READABLE | ME_ONLY)
+#define MASK_fmi3GetContinuousStates (READABLE | ME_ONLY)
+#define MASK_fmi3GetNominalsOfContinuousStates (Instantiated | READABLE | ME_ONLY)
+#define MASK_fmi3GetNumberOfEventIndicators (ANY_BUT_FATAL | ME_ONLY)
+#define MASK_fmi3GetNumberOfContinuousStates (ANY_BUT_FATAL | ME_ONLY)
+
+#define MASK_fmi3EnterStepMode (EventMode | CS_ONLY)
+#define MASK_fmi3GetOutputDerivatives (StepMode | EventMode | Terminated | ErrorState | CS_ONLY)
+#define MASK_fmi3DoStep (StepMode | CS_ONLY)
+
+#define MASK_fmi3ActivateModelPartition ANY_BUT_FATAL
+
 typedef struct {
     Instance shared; /* first: an fmi3Instance is also an Instance */
     fmi3Boolean event_mode_used; /* Co-Simulation: the importer uses Event Mode */
@@ -55,12 +140,16 @@ typedef struct {
 /* The FMI 3.0 status of a result of the shared logic. */
 static fmi3Status fmi3_status(Status status) { return status == OK ? fmi3OK : fmi3Error; }
 
-#define REQUIRE(instance, function, states, interfaces)                                      \
-    Instance *m = (Instance *)(instance);                                                    \
-    if (!allowed(m, (function), (states), (interfaces))) return fmi3Error
+/* The start of FMI function F of `instance`: `function` is F's name and `m` the instance; a
+   call that MASK_F does not allow logs why and returns fmi3Error. */
+#define BEGIN_FUNCTION(F)                                                                    \
+    const char *const function = #F;                                                         \
+    Instance *const m = (Instance *)instance;                                                \
+    if (!allowed(m, function, MASK_##F)) return fmi3Error
 
-#define REQUIRE_POINTER(p, function, what)                                                   \
-    if ((p) == NULL) return fmi3_status(null_argument(m, (function), (what)))
+/* A NULL argument `p` (`what`) of `function` is an error. */
+#define REQUIRE_POINTER(p, what)                                                             \
+    if ((p) == NULL) return fmi3_status(null_argument(m, function, (what)))
 
 /* ------------------------------------------------- what the shared logic needs -- */
 
@@ -111,9 +200,8 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[])
 {
-    REQUIRE(instance, "fmi3SetDebugLogging", ANY_BUT_FATAL, ANY_INTERFACE);
-    return fmi3_status(
-        set_debug_logging(m, "fmi3SetDebugLogging", loggingOn, nCategories, categories));
+    BEGIN_FUNCTION(fmi3SetDebugLogging);
+    return fmi3_status(set_debug_logging(m, function, loggingOn, nCategories, categories));
 }
 
 static Fmi3Instance *instantiate(const char *function, Interface type, fmi3String instanceName,
@@ -207,20 +295,18 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
                                        fmi3Float64 tolerance, fmi3Float64 startTime,
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
 {
-    REQUIRE(instance, "fmi3EnterInitializationMode", Instantiated, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi3EnterInitializationMode);
     (void)toleranceDefined;
     (void)tolerance;
-    if (set_start_time(m, "fmi3EnterInitializationMode", startTime, stopTimeDefined, stopTime) !=
-        OK)
-        return fmi3Error;
+    if (set_start_time(m, function, startTime, stopTimeDefined, stopTime) != OK) return fmi3Error;
     m->s.state = InitializationMode;
     return fmi3OK;
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3ExitInitializationMode", InitializationMode, ANY_INTERFACE);
-    if (exit_initialization(m, "fmi3ExitInitializationMode") != OK) return fmi3Error;
+    BEGIN_FUNCTION(fmi3ExitInitializationMode);
+    if (exit_initialization(m, function) != OK) return fmi3Error;
     if (m->type == MODEL_EXCHANGE || ((Fmi3Instance *)m)->event_mode_used)
         m->s.state = EventMode;
     else
@@ -230,24 +316,25 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3EnterEventMode", ContinuousTimeMode | StepMode, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi3EnterEventMode);
     if (m->type == CO_SIMULATION && !((Fmi3Instance *)m)->event_mode_used)
-        return fmi3_status(error(m, "fmi3EnterEventMode: this Co-Simulation instance was "
-                                    "instantiated with eventModeUsed = false"));
+        return fmi3_status(error(m, "%s: this Co-Simulation instance was instantiated with "
+                                    "eventModeUsed = false",
+                                 function));
     m->s.state = EventMode;
     return fmi3OK;
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3Terminate", EventMode | ContinuousTimeMode | StepMode, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi3Terminate);
     m->s.state = Terminated;
     return fmi3OK;
 }
 
 fmi3Status fmi3Reset(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3Reset", ANY_BUT_FATAL, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi3Reset);
     reset_instance(m);
     return fmi3OK;
 }
@@ -257,27 +344,26 @@ fmi3Status fmi3Reset(fmi3Instance instance)
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues)
 {
-    REQUIRE(instance, "fmi3GetFloat64", READABLE, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi3GetFloat64);
     return fmi3_status(
-        get_reals(m, "fmi3GetFloat64", valueReferences, nValueReferences, values, nValues));
+        get_reals(m, function, valueReferences, nValueReferences, values, nValues));
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Float64 values[], size_t nValues)
 {
-    REQUIRE(instance, "fmi3SetFloat64", SET_STATES, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi3SetFloat64);
     return fmi3_status(
-        set_reals(m, "fmi3SetFloat64", valueReferences, nValueReferences, values, nValues));
+        set_reals(m, function, valueReferences, nValueReferences, values, nValues));
 }
 
 /* The plants have only Float64 variables: a value reference of any other type is unknown. */
-static fmi3Status no_variables_of_type(fmi3Instance instance, const char *function,
+static fmi3Status no_variables_of_type(const Instance *m, const char *function,
                                        const char *type, const fmi3ValueReference vr[],
-                                       size_t nvr, int states)
+                                       size_t nvr)
 {
-    REQUIRE(instance, function, states, ANY_INTERFACE);
     if (nvr == 0) return fmi3OK;
-    REQUIRE_POINTER(vr, function, "the value-reference array");
+    REQUIRE_POINTER(vr, "the value-reference array");
     if (vr[0] < N_VARIABLES)
         return fmi3_status(error(m, "%s: variable '%s' (value reference %u) is a Float64, not "
                                     "a %s",
@@ -294,19 +380,19 @@ static fmi3Status no_variables_of_type(fmi3Instance instance, const char *functi
     fmi3Status fmi3Get##Type(fmi3Instance instance, const fmi3ValueReference valueReferences[], \
                              size_t nValueReferences, fmi3##Type values[], size_t nValues)   \
     {                                                                                        \
+        BEGIN_FUNCTION(fmi3Get##Type);                                                       \
         (void)values;                                                                        \
         (void)nValues;                                                                       \
-        return no_variables_of_type(instance, "fmi3Get" #Type, #Type, valueReferences,       \
-                                    nValueReferences, READABLE);                             \
+        return no_variables_of_type(m, function, #Type, valueReferences, nValueReferences);  \
     }                                                                                        \
     fmi3Status fmi3Set##Type(fmi3Instance instance, const fmi3ValueReference valueReferences[], \
                              size_t nValueReferences, const fmi3##Type values[],             \
                              size_t nValues)                                                 \
     {                                                                                        \
+        BEGIN_FUNCTION(fmi3Set##Type);                                                       \
         (void)values;                                                                        \
         (void)nValues;                                                                       \
-        return no_variables_of_type(instance, "fmi3Set" #Type, #Type, valueReferences,       \
-                                    nValueReferences, SET_STATES);                           \
+        return no_variables_of_type(m, function, #Type, valueReferences, nValueReferences);  \
     }
 
 GET_SET_NONE(Float32)
@@ -325,38 +411,38 @@ fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueRe
                          size_t nValueReferences, size_t valueSizes[], fmi3Binary values[],
                          size_t nValues)
 {
+    BEGIN_FUNCTION(fmi3GetBinary);
     (void)valueSizes;
     (void)values;
     (void)nValues;
-    return no_variables_of_type(instance, "fmi3GetBinary", "Binary", valueReferences,
-                                nValueReferences, READABLE);
+    return no_variables_of_type(m, function, "Binary", valueReferences, nValueReferences);
 }
 
 fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                          size_t nValueReferences, const size_t valueSizes[],
                          const fmi3Binary values[], size_t nValues)
 {
+    BEGIN_FUNCTION(fmi3SetBinary);
     (void)valueSizes;
     (void)values;
     (void)nValues;
-    return no_variables_of_type(instance, "fmi3SetBinary", "Binary", valueReferences,
-                                nValueReferences, SET_STATES);
+    return no_variables_of_type(m, function, "Binary", valueReferences, nValueReferences);
 }
 
 fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                         size_t nValueReferences, fmi3Clock values[])
 {
+    BEGIN_FUNCTION(fmi3GetClock);
     (void)values;
-    return no_variables_of_type(instance, "fmi3GetClock", "Clock", valueReferences,
-                                nValueReferences, READABLE);
+    return no_variables_of_type(m, function, "Clock", valueReferences, nValueReferences);
 }
 
 fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                         size_t nValueReferences, const fmi3Clock values[])
 {
+    BEGIN_FUNCTION(fmi3SetClock);
     (void)values;
-    return no_variables_of_type(instance, "fmi3SetClock", "Clock", valueReferences,
-                                nValueReferences, SET_STATES);
+    return no_variables_of_type(m, function, "Clock", valueReferences, nValueReferences);
 }
 
 /* ---------------------------------------------------------- variable dependencies -- */
@@ -365,12 +451,11 @@ fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
                                                fmi3ValueReference valueReference,
                                                size_t *nDependencies)
 {
-    REQUIRE(instance, "fmi3GetNumberOfVariableDependencies", ANY_BUT_FATAL, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi3GetNumberOfVariableDependencies);
     (void)nDependencies;
-    return fmi3_status(error(m, "fmi3GetNumberOfVariableDependencies (value reference %u): not "
-                                "provided at run time; the dependencies are in the "
-                                "ModelStructure of modelDescription.xml",
-                             (unsigned)valueReference));
+    return fmi3_status(error(m, "%s (value reference %u): not provided at run time; the "
+                                "dependencies are in the ModelStructure of modelDescription.xml",
+                             function, (unsigned)valueReference));
 }
 
 fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
@@ -380,59 +465,56 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
                                        fmi3DependencyKind dependencyKinds[],
                                        size_t nDependencies)
 {
-    REQUIRE(instance, "fmi3GetVariableDependencies", ANY_BUT_FATAL, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi3GetVariableDependencies);
     (void)elementIndicesOfDependent;
     (void)independents;
     (void)elementIndicesOfIndependents;
     (void)dependencyKinds;
     (void)nDependencies;
-    return fmi3_status(error(m, "fmi3GetVariableDependencies (value reference %u): not provided "
-                                "at run time; the dependencies are in the ModelStructure of "
-                                "modelDescription.xml",
-                             (unsigned)dependent));
+    return fmi3_status(error(m, "%s (value reference %u): not provided at run time; the "
+                                "dependencies are in the ModelStructure of modelDescription.xml",
+                             function, (unsigned)dependent));
 }
 
 /* ----------------------------------------------------------------- FMU states -- */
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
-    REQUIRE(instance, "fmi3GetFMUState", ANY_BUT_FATAL, ANY_INTERFACE);
-    return fmi3_status(get_fmu_state(m, "fmi3GetFMUState", FMUState));
+    BEGIN_FUNCTION(fmi3GetFMUState);
+    return fmi3_status(get_fmu_state(m, function, FMUState));
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState)
 {
-    REQUIRE(instance, "fmi3SetFMUState", ANY_BUT_FATAL, ANY_INTERFACE);
-    return fmi3_status(set_fmu_state(m, "fmi3SetFMUState", FMUState));
+    BEGIN_FUNCTION(fmi3SetFMUState);
+    return fmi3_status(set_fmu_state(m, function, FMUState));
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
-    REQUIRE(instance, "fmi3FreeFMUState", ANY_BUT_FATAL, ANY_INTERFACE);
-    return fmi3_status(free_fmu_state(m, "fmi3FreeFMUState", FMUState));
+    BEGIN_FUNCTION(fmi3FreeFMUState);
+    return fmi3_status(free_fmu_state(m, function, FMUState));
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
                                       size_t *size)
 {
-    REQUIRE(instance, "fmi3SerializedFMUStateSize", ANY_BUT_FATAL, ANY_INTERFACE);
-    return fmi3_status(serialized_size(m, "fmi3SerializedFMUStateSize", FMUState, size));
+    BEGIN_FUNCTION(fmi3SerializedFMUStateSize);
+    return fmi3_status(serialized_size(m, function, FMUState, size));
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                                  fmi3Byte serializedState[], size_t size)
 {
-    REQUIRE(instance, "fmi3SerializeFMUState", ANY_BUT_FATAL, ANY_INTERFACE);
-    return fmi3_status(
-        serialize_state(m, "fmi3SerializeFMUState", FMUState, serializedState, size));
+    BEGIN_FUNCTION(fmi3SerializeFMUState);
+    return fmi3_status(serialize_state(m, function, FMUState, serializedState, size));
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
                                    size_t size, fmi3FMUState *FMUState)
 {
-    REQUIRE(instance, "fmi3DeserializeFMUState", ANY_BUT_FATAL, ANY_INTERFACE);
-    return fmi3_status(
-        deserialize_state(m, "fmi3DeserializeFMUState", serializedState, size, FMUState));
+    BEGIN_FUNCTION(fmi3DeserializeFMUState);
+    return fmi3_status(deserialize_state(m, function, serializedState, size, FMUState));
 }
 
 /* ---------------------------------------------------------- partial derivatives -- */
@@ -444,10 +526,9 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
                                         const fmi3Float64 seed[], size_t nSeed,
                                         fmi3Float64 sensitivity[], size_t nSensitivity)
 {
-    REQUIRE(instance, "fmi3GetDirectionalDerivative", INITIALIZED | Terminated, ANY_INTERFACE);
-    return fmi3_status(directional_derivative(m, "fmi3GetDirectionalDerivative", unknowns,
-                                              nUnknowns, sensitivity, nSensitivity, knowns,
-                                              nKnowns, seed, nSeed));
+    BEGIN_FUNCTION(fmi3GetDirectionalDerivative);
+    return fmi3_status(directional_derivative(m, function, unknowns, nUnknowns, sensitivity,
+                                              nSensitivity, knowns, nKnowns, seed, nSeed));
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
@@ -455,7 +536,7 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
                                     size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
                                     fmi3Float64 sensitivity[], size_t nSensitivity)
 {
-    REQUIRE(instance, "fmi3GetAdjointDerivative", ANY_BUT_FATAL, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi3GetAdjointDerivative);
     (void)unknowns;
     (void)nUnknowns;
     (void)knowns;
@@ -464,35 +545,32 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
     (void)nSeed;
     (void)sensitivity;
     (void)nSensitivity;
-    return fmi3_status(error(m, "fmi3GetAdjointDerivative: not provided "
-                                "(providesAdjointDerivatives = false); use "
-                                "fmi3GetDirectionalDerivative"));
+    return fmi3_status(error(m, "%s: not provided (providesAdjointDerivatives = false); use "
+                                "fmi3GetDirectionalDerivative",
+                             function));
 }
 
 /* ------------------------------------------------------------ configuration mode -- */
 
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3EnterConfigurationMode", Instantiated | EventMode | StepMode,
-            ANY_INTERFACE);
-    return fmi3_status(
-        error(m, "fmi3EnterConfigurationMode: this FMU has no structural parameters"));
+    BEGIN_FUNCTION(fmi3EnterConfigurationMode);
+    return fmi3_status(error(m, "%s: this FMU has no structural parameters", function));
 }
 
 fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3ExitConfigurationMode", ConfigurationMode, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi3ExitConfigurationMode);
     return fmi3OK; /* unreachable: Configuration Mode is never entered */
 }
 
 /* ------------------------------------------------------------------------ clocks -- */
 
-static fmi3Status no_clocks(fmi3Instance instance, const char *function,
+static fmi3Status no_clocks(const Instance *m, const char *function,
                             const fmi3ValueReference vr[], size_t nvr)
 {
-    REQUIRE(instance, function, ANY_BUT_FATAL, ANY_INTERFACE);
     if (nvr == 0) return fmi3OK;
-    REQUIRE_POINTER(vr, function, "the value-reference array");
+    REQUIRE_POINTER(vr, "the value-reference array");
     return fmi3_status(error(m, "%s: value reference %u is not a clock (this FMU has no "
                                 "clocks)",
                              function, (unsigned)vr[0]));
@@ -503,8 +581,9 @@ static fmi3Status no_clocks(fmi3Instance instance, const char *function,
     fmi3Status fmi3##Name(fmi3Instance instance, const fmi3ValueReference valueReferences[], \
                           size_t nValueReferences, __VA_ARGS__)                              \
     {                                                                                        \
+        BEGIN_FUNCTION(fmi3##Name);                                                          \
         unused;                                                                              \
-        return no_clocks(instance, "fmi3" #Name, valueReferences, nValueReferences);         \
+        return no_clocks(m, function, valueReferences, nValueReferences);                    \
     }
 
 NO_CLOCKS(GetIntervalDecimal, ((void)intervals, (void)qualifiers), fmi3Float64 intervals[],
@@ -525,10 +604,10 @@ NO_CLOCKS(SetShiftFraction, ((void)counters, (void)resolutions), const fmi3UInt6
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3EvaluateDiscreteStates", ANY_BUT_FATAL, ANY_INTERFACE);
-    return fmi3_status(error(m, "fmi3EvaluateDiscreteStates: not provided "
-                                "(providesEvaluateDiscreteStates = false; this FMU has no "
-                                "discrete states)"));
+    BEGIN_FUNCTION(fmi3EvaluateDiscreteStates);
+    return fmi3_status(error(m, "%s: not provided (providesEvaluateDiscreteStates = false; "
+                                "this FMU has no discrete states)",
+                             function));
 }
 
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
@@ -538,15 +617,13 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime)
 {
-    const char *function = "fmi3UpdateDiscreteStates";
-    REQUIRE(instance, function, EventMode, ANY_INTERFACE);
-    REQUIRE_POINTER(discreteStatesNeedUpdate, function, "discreteStatesNeedUpdate");
-    REQUIRE_POINTER(terminateSimulation, function, "terminateSimulation");
-    REQUIRE_POINTER(nominalsOfContinuousStatesChanged, function,
-                    "nominalsOfContinuousStatesChanged");
-    REQUIRE_POINTER(valuesOfContinuousStatesChanged, function, "valuesOfContinuousStatesChanged");
-    REQUIRE_POINTER(nextEventTimeDefined, function, "nextEventTimeDefined");
-    REQUIRE_POINTER(nextEventTime, function, "nextEventTime");
+    BEGIN_FUNCTION(fmi3UpdateDiscreteStates);
+    REQUIRE_POINTER(discreteStatesNeedUpdate, "discreteStatesNeedUpdate");
+    REQUIRE_POINTER(terminateSimulation, "terminateSimulation");
+    REQUIRE_POINTER(nominalsOfContinuousStatesChanged, "nominalsOfContinuousStatesChanged");
+    REQUIRE_POINTER(valuesOfContinuousStatesChanged, "valuesOfContinuousStatesChanged");
+    REQUIRE_POINTER(nextEventTimeDefined, "nextEventTimeDefined");
+    REQUIRE_POINTER(nextEventTime, "nextEventTime");
     *discreteStatesNeedUpdate = fmi3False; /* the plants have no events */
     *terminateSimulation = fmi3False;
     *nominalsOfContinuousStatesChanged = fmi3False;
@@ -560,7 +637,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3EnterContinuousTimeMode", EventMode, MODEL_EXCHANGE);
+    BEGIN_FUNCTION(fmi3EnterContinuousTimeMode);
     m->s.state = ContinuousTimeMode;
     return fmi3OK;
 }
@@ -570,74 +647,71 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminateSimulation)
 {
-    REQUIRE(instance, "fmi3CompletedIntegratorStep", ContinuousTimeMode, MODEL_EXCHANGE);
+    BEGIN_FUNCTION(fmi3CompletedIntegratorStep);
     (void)noSetFMUStatePriorToCurrentPoint;
-    REQUIRE_POINTER(enterEventMode, "fmi3CompletedIntegratorStep", "enterEventMode");
-    REQUIRE_POINTER(terminateSimulation, "fmi3CompletedIntegratorStep", "terminateSimulation");
+    REQUIRE_POINTER(enterEventMode, "enterEventMode");
+    REQUIRE_POINTER(terminateSimulation, "terminateSimulation");
     *enterEventMode = fmi3False;
     *terminateSimulation = fmi3False;
-    return fmi3_status(update(m, "fmi3CompletedIntegratorStep"));
+    return fmi3_status(update(m, function));
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
 {
-    REQUIRE(instance, "fmi3SetTime", EventMode | ContinuousTimeMode, MODEL_EXCHANGE);
-    return fmi3_status(set_time(m, "fmi3SetTime", time));
+    BEGIN_FUNCTION(fmi3SetTime);
+    return fmi3_status(set_time(m, function, time));
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates)
 {
-    REQUIRE(instance, "fmi3SetContinuousStates", ContinuousTimeMode | EventMode, MODEL_EXCHANGE);
-    return fmi3_status(set_continuous_states(m, "fmi3SetContinuousStates", continuousStates,
-                                             nContinuousStates));
+    BEGIN_FUNCTION(fmi3SetContinuousStates);
+    return fmi3_status(
+        set_continuous_states(m, function, continuousStates, nContinuousStates));
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates)
 {
-    REQUIRE(instance, "fmi3GetContinuousStateDerivatives", READABLE, MODEL_EXCHANGE);
-    return fmi3_status(get_derivatives(m, "fmi3GetContinuousStateDerivatives", derivatives,
-                                       nContinuousStates));
+    BEGIN_FUNCTION(fmi3GetContinuousStateDerivatives);
+    return fmi3_status(get_derivatives(m, function, derivatives, nContinuousStates));
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
                                   size_t nEventIndicators)
 {
-    REQUIRE(instance, "fmi3GetEventIndicators", READABLE, MODEL_EXCHANGE);
+    BEGIN_FUNCTION(fmi3GetEventIndicators);
     (void)eventIndicators;
-    return fmi3_status(no_event_indicators(m, "fmi3GetEventIndicators", nEventIndicators));
+    return fmi3_status(no_event_indicators(m, function, nEventIndicators));
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
                                    size_t nContinuousStates)
 {
-    REQUIRE(instance, "fmi3GetContinuousStates", READABLE, MODEL_EXCHANGE);
-    return fmi3_status(get_continuous_states(m, "fmi3GetContinuousStates", continuousStates,
-                                             nContinuousStates));
+    BEGIN_FUNCTION(fmi3GetContinuousStates);
+    return fmi3_status(
+        get_continuous_states(m, function, continuousStates, nContinuousStates));
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates)
 {
-    REQUIRE(instance, "fmi3GetNominalsOfContinuousStates", Instantiated | READABLE,
-            MODEL_EXCHANGE);
-    return fmi3_status(
-        get_nominals(m, "fmi3GetNominalsOfContinuousStates", nominals, nContinuousStates));
+    BEGIN_FUNCTION(fmi3GetNominalsOfContinuousStates);
+    return fmi3_status(get_nominals(m, function, nominals, nContinuousStates));
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
 {
-    REQUIRE(instance, "fmi3GetNumberOfEventIndicators", ANY_BUT_FATAL, MODEL_EXCHANGE);
-    REQUIRE_POINTER(nEventIndicators, "fmi3GetNumberOfEventIndicators", "nEventIndicators");
+    BEGIN_FUNCTION(fmi3GetNumberOfEventIndicators);
+    REQUIRE_POINTER(nEventIndicators, "nEventIndicators");
     *nEventIndicators = 0;
     return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
 {
-    REQUIRE(instance, "fmi3GetNumberOfContinuousStates", ANY_BUT_FATAL, MODEL_EXCHANGE);
-    REQUIRE_POINTER(nContinuousStates, "fmi3GetNumberOfContinuousStates", "nContinuousStates");
+    BEGIN_FUNCTION(fmi3GetNumberOfContinuousStates);
+    REQUIRE_POINTER(nContinuousStates, "nContinuousStates");
     *nContinuousStates = N_STATES;
     return fmi3OK;
 }
@@ -646,7 +720,7 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nConti
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance)
 {
-    REQUIRE(instance, "fmi3EnterStepMode", EventMode, CO_SIMULATION);
+    BEGIN_FUNCTION(fmi3EnterStepMode);
     m->s.state = StepMode;
     return fmi3OK;
 }
@@ -656,14 +730,12 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance,
                                     size_t nValueReferences, const fmi3Int32 orders[],
                                     fmi3Float64 values[], size_t nValues)
 {
-    REQUIRE(instance, "fmi3GetOutputDerivatives", StepMode | EventMode | Terminated | ErrorState,
-            CO_SIMULATION);
+    BEGIN_FUNCTION(fmi3GetOutputDerivatives);
     (void)valueReferences;
     (void)orders;
     (void)values;
     (void)nValues;
-    return fmi3_status(
-        no_output_derivatives(m, "fmi3GetOutputDerivatives", nValueReferences));
+    return fmi3_status(no_output_derivatives(m, function, nValueReferences));
 }
 
 /* Advance from the communication point by h with ceil(h / solver_step) equal RK4 substeps. */
@@ -674,17 +746,17 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime)
 {
     Status status;
-    REQUIRE(instance, "fmi3DoStep", StepMode, CO_SIMULATION);
+    BEGIN_FUNCTION(fmi3DoStep);
     (void)noSetFMUStatePriorToCurrentPoint;
-    REQUIRE_POINTER(eventHandlingNeeded, "fmi3DoStep", "eventHandlingNeeded");
-    REQUIRE_POINTER(terminateSimulation, "fmi3DoStep", "terminateSimulation");
-    REQUIRE_POINTER(earlyReturn, "fmi3DoStep", "earlyReturn");
-    REQUIRE_POINTER(lastSuccessfulTime, "fmi3DoStep", "lastSuccessfulTime");
+    REQUIRE_POINTER(eventHandlingNeeded, "eventHandlingNeeded");
+    REQUIRE_POINTER(terminateSimulation, "terminateSimulation");
+    REQUIRE_POINTER(earlyReturn, "earlyReturn");
+    REQUIRE_POINTER(lastSuccessfulTime, "lastSuccessfulTime");
     *eventHandlingNeeded = fmi3False; /* the plants have no events */
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
     *lastSuccessfulTime = m->s.time;
-    status = do_step(m, "fmi3DoStep", currentCommunicationPoint, communicationStepSize);
+    status = do_step(m, function, currentCommunicationPoint, communicationStepSize);
     if (status == OK) *lastSuccessfulTime = m->s.time;
     return fmi3_status(status);
 }
@@ -694,9 +766,9 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
 fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
                                       fmi3Float64 activationTime)
 {
-    REQUIRE(instance, "fmi3ActivateModelPartition", ANY_BUT_FATAL, ANY_INTERFACE);
+    BEGIN_FUNCTION(fmi3ActivateModelPartition);
     (void)activationTime;
-    return fmi3_status(error(m, "fmi3ActivateModelPartition (clock %u): Scheduled Execution is "
-                                "not supported by this FMU",
-                             (unsigned)clockReference));
+    return fmi3_status(error(m, "%s (clock %u): Scheduled Execution is not supported by this "
+                                "FMU",
+                             function, (unsigned)clockReference));
 }

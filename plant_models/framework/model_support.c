@@ -151,19 +151,20 @@ static const char *state_name(int state)
     return "unknown";
 }
 
-int allowed(const Instance *m, const char *function, int states, Interface interfaces)
+int allowed(const Instance *m, const char *function, int mask)
 {
     if (m == NULL) return 0;
     log_call(m, function);
-    if (!(m->s.state & states)) {
+    if (!(m->s.state & mask)) {
         error(m, "%s must not be called in state '%s'", function, state_name(m->s.state));
         return 0;
     }
-    if (!(m->type & interfaces)) {
-        if (interfaces == MODEL_EXCHANGE)
-            error(m, "%s is a Model Exchange function; this instance is Co-Simulation", function);
-        else
-            error(m, "%s is a Co-Simulation function; this instance is Model Exchange", function);
+    if ((mask & ME_ONLY) && m->type != MODEL_EXCHANGE) {
+        error(m, "%s is a Model Exchange function; this instance is Co-Simulation", function);
+        return 0;
+    }
+    if ((mask & CS_ONLY) && m->type != CO_SIMULATION) {
+        error(m, "%s is a Co-Simulation function; this instance is Model Exchange", function);
         return 0;
     }
     return 1;

@@ -9,9 +9,10 @@
  * The FMI logic: the instance and its FMU state, logging, the call-sequence checks, getting
  * and setting, FMU states and their serialization, directional derivatives, the Model
  * Exchange functions and doStep's substepping. framework.c (FMI 2.0) and framework3.c
- * (FMI 3.0) are the API surface: each FMI function checks the call sequence with allowed(),
- * calls one of these and maps the Status onto its own status type; `fmi_version` tells these
- * functions the little that differs (names in messages, logger, memory, state names).
+ * (FMI 3.0) are the API surface: each FMI function checks the call sequence with allowed()
+ * against its row of the framework's table of states, calls one of these and maps the Status
+ * onto its own status type; `fmi_version` tells these functions the little that differs
+ * (names in messages, logger, memory, state names).
  */
 #ifndef FMI_PD_MODEL_SUPPORT_H
 #define FMI_PD_MODEL_SUPPORT_H
@@ -54,8 +55,8 @@ int central_difference(const Variables *v, double time, const unsigned known[], 
 /* The result of the FMI logic; each framework maps it onto its own status type. */
 typedef enum { OK, Error } Status;
 
-/* The interface of an instance; as a function's `interfaces`, those it serves (bits). */
-typedef enum { MODEL_EXCHANGE = 1, CO_SIMULATION = 2, ANY_INTERFACE = 3 } Interface;
+/* The interface of an instance. */
+typedef enum { MODEL_EXCHANGE = 1, CO_SIMULATION = 2 } Interface;
 
 /* The states of the FMI state machines are bits of Snapshot.state. The states both versions
    have are these, with the same bit in both builds; the modes between (bits 2 to 6) are the
@@ -68,6 +69,10 @@ enum {
     FatalState = 1 << 9
 };
 #define N_MACHINE_STATES 10
+
+/* In the mask of the states in which a function may be called: the function is one of Model
+   Exchange only, or of Co-Simulation only. */
+enum { ME_ONLY = 1 << N_MACHINE_STATES, CS_ONLY = 1 << (N_MACHINE_STATES + 1) };
 
 /* The value reference of FMI 3.0's independent variable `time` (FMI 2.0 has none). */
 #define TIME_VR ((unsigned)N_VARIABLES)
@@ -123,9 +128,10 @@ Status error(const Instance *m, const char *format, ...) PRINTF_LIKE(2, 3);
 Status null_argument(const Instance *m, const char *function, const char *what);
 
 /* The call-sequence check at the start of an FMI function: logs the call and returns 1 when
-   `function` may be called in one of `states` by an instance of one of `interfaces`; else
-   logs why and returns 0 (also for m == NULL, without a log). */
-int allowed(const Instance *m, const char *function, int states, Interface interfaces);
+   `function` may be called in the instance's state and interface, by `mask`: the states in
+   which it may be called, with ME_ONLY or CS_ONLY for a function of one interface. Else logs
+   why and returns 0 (also for m == NULL, without a log). */
+int allowed(const Instance *m, const char *function, int mask);
 
 /* ------------------------------------------------- instance and common functions -- */
 
