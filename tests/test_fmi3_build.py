@@ -66,7 +66,7 @@ def test_fmi3_build_description_follows_the_schema(builds, model):
     xsd = etree.XMLSchema(etree.parse(str(schema)))
     assert xsd.validate(document), xsd.error_log
     files = [f.get("name") for f in document.iter("SourceFile")]
-    assert files == ["framework3.c", "model_support.c", "model_variables.c", "model.c"]
+    assert files == ["framework_fmi3.c", "model_support.c", "model_variables.c", "model.c"]
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -76,11 +76,11 @@ def test_fmi3_fmu_layout_and_capabilities(builds, model):
     with zipfile.ZipFile(fmu) as archive:
         names = set(archive.namelist())
     assert f"binaries/{platform_tuple}/{model}.so" in names
-    for source in ("framework3.c", "fmi3Functions.h", "fmi3FunctionTypes.h",
+    for source in ("framework_fmi3.c", "fmi3Functions.h", "fmi3FunctionTypes.h",
                    "fmi3PlatformTypes.h", "fmi_pd_model.h", "model.c", "model.toml",
                    "model_variables.c", "model_variables.h", "buildDescription.xml"):
         assert f"sources/{source}" in names
-    assert "sources/framework.c" not in names and "sources/fmi2Functions.h" not in names
+    assert "sources/framework_fmi2.c" not in names and "sources/fmi2Functions.h" not in names
 
     md = read_model_description(str(fmu))
     assert md.fmiVersion == "3.0"
@@ -130,7 +130,7 @@ def test_fmi2_build_is_unchanged_by_the_fmi3_files(builds):
     assert names == {"modelDescription.xml", "binaries/linux64/AGV.so",
                      "sources/fmi2Functions.h", "sources/fmi2FunctionTypes.h",
                      "sources/fmi2TypesPlatform.h", "sources/fmi_pd_model.h",
-                     "sources/framework.c", "sources/model.c", "sources/model_support.c",
+                     "sources/framework_fmi2.c", "sources/model.c", "sources/model_support.c",
                      "sources/model_support.h", "sources/model.toml",
                      "sources/model_variables.c", "sources/model_variables.h"}
     assert read_model_description(str(builds["AGV", "2.0"])).guid == source_guid("AGV")

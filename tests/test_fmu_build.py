@@ -33,7 +33,7 @@ def test_fmu_holds_binary_sources_and_both_interfaces(plant_fmus, model):
     with zipfile.ZipFile(plant_fmus[model]) as archive:
         names = set(archive.namelist())
     assert f"binaries/linux64/{model}.so" in names
-    for source in ("framework.c", "model.c", "model_variables.c", "model_variables.h",
+    for source in ("framework_fmi2.c", "model.c", "model_variables.c", "model_variables.h",
                    "fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h",
                    "fmi_pd_model.h"):
         assert f"sources/{source}" in names
@@ -157,10 +157,10 @@ def test_warnings_are_errors(tmp_path):
 
 
 @pytest.mark.parametrize("edit, message", [
-    (('min = 0.5\nmax = 1.5', 'min = 1.5\nmax = 0.5'), "min 1.5 is greater than max 0.5"),
-    (('name = "K"', 'name = "K"\ncolour = "red"'), "unknown field 'colour'"),
+    (('min = 0.5\nmax = 1.5', 'min = 1.5\nmax = 0.5'), "min: 1.5 is greater than max 0.5"),
+    (('name = "K"', 'name = "K"\ncolour = "red"'), "colour: unknown key"),
     (('derivative_depends = ["dy"]', 'derivative_depends = ["speed"]'), "'speed'"),
-    (('start = 1.0\nmin = 0.5', 'start = "one"\nmin = 0.5'), "field 'start' must be a finite number"),
+    (('start = 1.0\nmin = 0.5', 'start = "one"\nmin = 0.5'), "start: must be a finite number"),
     (('name = "AGV"', 'name = "Other"'), "must equal the folder name"),
 ])
 def test_bad_declarations_name_the_field(tmp_path, edit, message):

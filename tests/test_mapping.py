@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 
 import pytest
@@ -67,15 +68,15 @@ def test_check_names_the_bad_variable(plant_fmus, change, message):
 @pytest.mark.parametrize("table, message", [
     ({"u": ["u"], "y": ["y"], "dy": ["dy"]}, "fmu: missing"),
     ({"fmu": "AGV", "u": ["u"], "y": ["y", "dy"], "dy": ["dy"]}, "1 rates for 2 outputs"),
-    ({"fmu": "AGV", "u": ["u"], "y": ["y"], "dy": ["dy"], "colour": 1}, "unknown key 'colour'"),
+    ({"fmu": "AGV", "u": ["u"], "y": ["y"], "dy": ["dy"], "colour": 1}, "colour: unknown key"),
     ({"fmu": "AGV", "u": ["u"], "y": ["y"], "dy": ["dy"], "uncertain": {"M": [2, 1]}},
-     "uncertain.M: min 2 is greater than max 1"),
+     "[plant.uncertain] M: min 2 is greater than max 1"),
     ({"fmu": "AGV", "u": "u", "y": ["y"], "dy": ["dy"], "parameters": {"M": "heavy"}},
-     "parameters.M: must be a finite number"),
-    ({"fmu": "AGV", "u": [1], "y": ["y"], "dy": ["dy"]}, "u: must be a list of variable names"),
+     "[plant.parameters] M: must be a finite number"),
+    ({"fmu": "AGV", "u": [1], "y": ["y"], "dy": ["dy"]}, "u: must be a string or a list of strings"),
 ])
 def test_malformed_tables_name_the_field(table, message):
-    with pytest.raises(InputError, match=message):
+    with pytest.raises(InputError, match=re.escape(message)):
         mapping_from_table(table)
 
 

@@ -36,7 +36,7 @@ def test_wheel_holds_the_plant_sources(wheel):
     for model in ("AGV", "AGVDCMotor", "BJTBias", "Planar3Kinematics", "Planar3Robot", "ScalarTV"):
         assert f"fmi_pd/plant_models/{model}/model.toml" in names
         assert f"fmi_pd/plant_models/{model}/model.c" in names
-    for source in ("framework.c", "fmi_pd_model.h", "framework3.c"):
+    for source in ("framework_fmi2.c", "fmi_pd_model.h", "framework_fmi3.c"):
         assert f"fmi_pd/plant_models/framework/{source}" in names
     shipped = sorted(p.name for p in (ROOT / "scenarios").glob("*.toml"))
     assert shipped and all(f"fmi_pd/scenarios/{name}" in names for name in shipped)

@@ -144,9 +144,9 @@ def test_settles_check_fails_when_the_level_is_never_kept(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("extra, message", [
-    ('kind = "settles"\nbound = 1.0', "missing key 'threshold'"),
+    ('kind = "settles"\nbound = 1.0', "threshold: missing"),
     ('kind = "settles"\nthreshold = 0.1\nbound = "theorem2.e"', "a time in seconds"),
-    ('threshold = 0.1\nbound = 1.0', "'threshold' is only for checks of kind"),
+    ('threshold = 0.1\nbound = 1.0', "threshold: only for checks of kind"),
 ])
 def test_settles_check_malformed(tmp_path, capsys, extra, message):
     text = _agv(tmp_path).read_text() + f'\n[[check]]\nsignal = "pd.e"\n{extra}\n'
@@ -156,11 +156,11 @@ def test_settles_check_malformed(tmp_path, capsys, extra, message):
 
 @pytest.mark.parametrize("edit, message", [
     (("[blocks.pd]", "[blocks.pd]\ncolour = 1"), "unknown key|does not take|unexpected keyword"),
-    (('stop_time = 3.0', 'stop_time = "long"'), r"\[scenario\]: 'stop_time' must be a finite number"),
+    (('stop_time = 3.0', 'stop_time = "long"'), r"\[scenario\] stop_time: must be a finite number"),
     (('fmu = "AGV"', 'fmu = "missing.fmu"'), r"\[plant\] fmu: 'missing.fmu' is neither"),
     (('y = ["y"]', 'y = ["position"]'), r"y: AGV has no variable 'position'"),
     (('"pd.r" = "ref.r"', '"pd.r" = "ref.nothing"'), r"block 'ref' has no output 'nothing'"),
-    (('[scenario]', '[scenaro]\n[scenario]'), "unknown key 'scenaro'"),
+    (('[scenario]', '[scenaro]\n[scenario]'), "scenaro: unknown key"),
     (('type = "PDLaw"', 'type = "PIDLaw"'), "unknown type 'PIDLaw'"),
 ])
 def test_malformed_scenario_exits_2_naming_the_field(tmp_path, capsys, edit, message):
@@ -204,16 +204,16 @@ def test_design_json_has_the_documented_keys(tmp_path, capsys):
     assert report["de_bound"] == pytest.approx(2 ** 0.5 * report["rho1"])
 
 
-def test_design_with_a_gain_that_fails_positivity_exits_2(tmp_path, capsys):
+def test_design_with_a_gain_that_fails_positivity_prints_its_report_and_exits_1(tmp_path, capsys):
     text = (SCENARIOS / "app4_a5.toml").read_text().replace("g = 3.0", "g = 2.0")
     path = _write(tmp_path, text, "app4_weak.toml")
-    assert main(["design", str(path)]) == 2
-    err = capsys.readouterr().err
-    assert "fails the positivity condition" in err and "margin -0.6" in err
+    assert main(["design", str(path)]) == 1
+    out, err = capsys.readouterr()
+    assert "positivity       FAILS" in out and "margin -0.6" in err
 
 
 def test_design_with_a_non_positive_a_is_refused(tmp_path, capsys):
     text = (SCENARIOS / "app4_a5.toml").read_text().replace("a = 5.0\ng = 3.0", "a = 0.0\ng = 3.0")
     path = _write(tmp_path, text, "app4_bad_a.toml")
     assert main(["design", str(path)]) == 2
-    assert "'a' must be > 0" in capsys.readouterr().err
+    assert "[design] a: must be > 0" in capsys.readouterr().err

@@ -17,7 +17,9 @@ import pytest
 from fmpy import read_model_description
 
 from fmi_pd.build import builtin_fmu
-from fmi_pd.scenario.runs import make_reference, run_scenario, settling_time
+from fmi_pd.scenario.checks import settling_time
+from fmi_pd.scenario.factories import make_reference
+from fmi_pd.scenario.runs import run_scenario
 from fmi_pd.scenario.format import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"

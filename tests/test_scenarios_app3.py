@@ -40,7 +40,8 @@ import pytest
 import robot_reference as rr
 from fmi_pd.design import majorant_curve, tracking_bounds
 from fmi_pd.plant.fmu_plant import fmu_plant
-from fmi_pd.scenario.runs import RunResult, make_reference, plant_fmu_path, run_box, run_scenario
+from fmi_pd.scenario.factories import make_reference, plant_fmu_path
+from fmi_pd.scenario.runs import RunResult, run_box, run_scenario
 from fmi_pd.scenario.format import Scenario, load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"

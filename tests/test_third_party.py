@@ -111,8 +111,9 @@ def test_pythonfmu_plant_simulates_and_checks_a_stated_bound(tmp_path, capsys, s
     assert main(["check", str(scenario(0.05)), "--workers", "1"]) == 0
     assert main(["check", str(scenario(1e-6)), "--workers", "1"]) == 1
     capsys.readouterr()
-    # CS only, no state save/restore: the design says why it cannot certify Theorem 2's bound
-    assert main(["design", str(scenario(0.05))]) == 2
+    # CS only, no state save/restore: the design's report says why it cannot certify
+    # Theorem 2's bound, and the command exits 1 (not certified), not 2 (bad input)
+    assert main(["design", str(scenario(0.05))]) == 1
     err = capsys.readouterr().err
     assert "Co-Simulation only (it cannot save and restore its state)" in err
     assert "cannot be certified" in err and err.count("\n") == 1

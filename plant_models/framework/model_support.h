@@ -8,7 +8,7 @@
  *
  * The FMI logic: the instance and its FMU state, logging, the call-sequence checks, getting
  * and setting, FMU states and their serialization, directional derivatives, the Model
- * Exchange functions and doStep's substepping. framework.c (FMI 2.0) and framework3.c
+ * Exchange functions and doStep's substepping. framework_fmi2.c (FMI 2.0) and framework_fmi3.c
  * (FMI 3.0) are the API surface: each FMI function checks the call sequence with allowed()
  * against its row of the framework's table of states, calls one of these and maps the Status
  * onto its own status type; `fmi_version` tells these functions the little that differs

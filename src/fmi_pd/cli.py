@@ -1,6 +1,8 @@
 """The ``fmi-pd`` command line: a thin layer over the Python API.
 
-Exit codes: 0 success, 1 a check failed, 2 bad input (the message names the field or file).
+Exit codes, by class (:mod:`fmi_pd.errors`): 0 success; 1 a check failed, a run stopped, an
+FMU failed, or no gain meets eq. 2 (the report is printed); 2 bad input (the one-line message
+names the file, table and key, or the variable).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ import sys
 from typing import Sequence
 
 from fmi_pd import __version__
-from fmi_pd.errors import FmiPdError, InputError
+from fmi_pd.errors import EXIT_FAILED, EXIT_OK, FmiPdError, InputError
 
 __all__ = ["main"]
 
@@ -22,7 +24,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         fresh = not args.force and is_up_to_date(model, args.out, args.fmi_version)
         path = build_fmu(model, args.out, force=args.force, fmi_version=args.fmi_version)
         print(f"{path} {'(up to date)' if fresh else 'built'}")
-    return 0
+    return EXIT_OK
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -30,7 +32,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
     from fmi_pd.fmi import describe_fmu
 
     print(describe_fmu(resolve_fmu(args.fmu)))
-    return 0
+    return EXIT_OK
 
 
 def _cmd_map(args: argparse.Namespace) -> int:
@@ -40,7 +42,7 @@ def _cmd_map(args: argparse.Namespace) -> int:
 
     path = resolve_fmu(args.fmu)
     print(propose_mapping(read_description(path), args.fmu), end="")
-    return 0
+    return EXIT_OK
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
@@ -57,80 +59,60 @@ def _cmd_design(args: argparse.Namespace) -> int:
     if args.plot and report.curve is not None:
         print(f"wrote {plot_majorant(report, args.plot)}", file=sys.stderr if args.json else sys.stdout)
     if not report.feasible:
-        print(f"fmi-pd: error: {report.message}", file=sys.stderr)
-        return 2
-    return 0
+        print(f"fmi-pd: the design is not certified: {report.message}", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from fmi_pd.sim.results import write_csv
-    from fmi_pd.plots import plot_run
-    from fmi_pd.scenario.runs import run_scenario
     from fmi_pd.scenario.format import load_scenario
-    from fmi_pd.scenario.design_step import design_scenario
+    from fmi_pd.scenario.pipeline import simulate_scenario, write_outputs
 
-    scenario = load_scenario(args.scenario)
-    design = design_scenario(scenario) if scenario.design is not None and any(
-        isinstance(c.bound, str) for c in scenario.checks) else None
-    run = run_scenario(scenario, bounds=design.bounds if design else None)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    csv = out / f"{scenario.name}.csv"
-    write_csv(run.result, csv)
-    figure = plot_run(run.result, scenario.title, out / f"{scenario.name}.png",
-                      design.e_bound if design else None,
-                      [f"plant.{n}" for n in scenario.plant.y])
-    print(f"wrote {csv} ({len(run.result)} rows)\nwrote {figure}")
+    outcome = simulate_scenario(load_scenario(args.scenario))
+    csv, *figures = write_outputs(outcome, args.out)
+    run = outcome.run
+    print(f"wrote {csv} ({len(run.result)} rows)")
+    for figure in figures:
+        print(f"wrote {figure}")
     for check in run.checks:
         print(check.describe())
     if run.error:
         print(f"fmi-pd: {run.error} (the {len(run.result)} rows before it are in {csv})",
               file=sys.stderr)
-        return 1
-    return 0
+    return EXIT_OK if outcome.passed else EXIT_FAILED
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from fmi_pd.scenario.junit import write_junit
     from fmi_pd.progress import Progress
-    from fmi_pd.scenario.runs import run_box
     from fmi_pd.scenario.format import load_scenario
-    from fmi_pd.scenario.design_step import design_scenario
+    from fmi_pd.scenario.junit import write_junit
+    from fmi_pd.scenario.pipeline import check_scenario
 
     scenario = load_scenario(args.scenario)
     if not scenario.checks:
         raise InputError(f"{scenario.path}: no [[check]] to hold the result against")
-    bounds = {}
-    if any(isinstance(c.bound, str) for c in scenario.checks):
-        design = design_scenario(scenario)
-        if not design.bounds:
-            print(f"FAIL {scenario.name}: no Theorem 2 bound: {design.message}")
-            return 1
-        bounds = design.bounds
+    if args.samples < 0:
+        raise InputError(f"--samples: must be >= 0, got {args.samples}")
+    progress = Progress(f"runs of {scenario.name}")
+    box = check_scenario(scenario, samples=args.samples, seed=args.seed, workers=args.workers,
+                         progress=progress.update)
+    progress.close()
+    design = box.design
+    if design is not None and design.bounds:
         print(f"design: |e| <= {design.e_bound:.4g}, |de| <= {design.de_bound:.4g} "
               f"(rho1 = {design.rho1:.4g}, a = {design.a:g}, {design.guarantee})")
-    progress = Progress(f"runs of {scenario.name}")
-    runs = run_box(scenario, bounds, samples=args.samples, seed=args.seed,
-                   workers=args.workers, progress=progress.update)
-    progress.close()
-    print(f"{scenario.name}: {len(runs)} runs (vertices of the uncertain box"
+    elif design is not None:
+        print(f"design: no Theorem 2 bound: {design.message}")
+    print(f"{scenario.name}: {len(box.runs)} runs (vertices of the uncertain box"
           f"{f' + {args.samples} samples' if args.samples else ''})")
-    for index, check in enumerate(scenario.checks):
-        outcomes = [(r.checks[index], r) for r in runs]
-        failing = [o for o in outcomes if not o[0].passed]
-        reverse = check.kind != "diverges"
-        worst, run = max(outcomes, key=lambda o: o[0].value) if reverse else min(
-            outcomes, key=lambda o: o[0].value)
-        shown = failing[0] if failing else (worst, run)
-        print(f"  {shown[0].describe()}; worst case at {shown[1].parameters or 'nominal'}")
-    for run in runs:
+    for outcome, run in box.worst():
+        print(f"  {outcome.describe()}; worst case at {run.parameters or 'nominal'}")
+    for run in box.runs:
         if run.error:
             print(f"  run at {run.parameters or 'nominal'} stopped: {run.error.splitlines()[0]}")
     if args.junit:
-        write_junit(scenario.name, runs, args.junit)
-    return 0 if all(r.passed for r in runs) else 1
+        write_junit(scenario.name, box.runs, args.junit)
+    return EXIT_OK if box.passed else EXIT_FAILED
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -144,8 +126,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     print(f"wrote {report} ({len(outcomes)} scenarios)")
     if failed:
         print(f"checks failed in: {', '.join(failed)}")
-        return 1
-    return 0
+        return EXIT_FAILED
+    return EXIT_OK
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -154,7 +136,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     result = run_demo(args.out)
     for line in result.summary():
         print(line)
-    return 0 if result.run.passed else 1
+    return EXIT_OK if result.run.passed else EXIT_FAILED
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -220,7 +202,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args.run(args)
     except FmiPdError as exc:
         print(f"fmi-pd: error: {exc}", file=sys.stderr)
-        return 2
+        return exc.exit_code
 
 
 if __name__ == "__main__":  # pragma: no cover

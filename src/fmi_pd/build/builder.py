@@ -40,7 +40,7 @@ _BUILD_CODE = tuple(sorted(Path(__file__).parent.glob("*.py")))
 
 #: The FMI versions a plant can be built for, and the framework files only one of them uses.
 FMI_VERSIONS = ("2.0", "3.0")
-_VERSION_ONLY = {"2.0": ("framework.c",), "3.0": ("framework3.c",)}
+_VERSION_ONLY = {"2.0": ("framework_fmi2.c",), "3.0": ("framework_fmi3.c",)}
 #: The official headers of each version (BSD-licensed, published with the standard), which the
 #: framework compiles against: those fmpy ships in its folder c-code/, copied into sources/.
 _FMI_HEADERS = {"2.0": ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),

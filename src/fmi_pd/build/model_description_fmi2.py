@@ -10,7 +10,7 @@ from fmi_pd.build.declaration import SOLVER_STEP, ModelDeclaration, Variable
 __all__ = ["model_description_xml", "add_common_sections", "SOURCE_FILES"]
 
 #: The C files compiled into every plant (listed in the ``SourceFiles`` elements).
-SOURCE_FILES = ("framework.c", "model_support.c", "model_variables.c", "model.c")
+SOURCE_FILES = ("framework_fmi2.c", "model_support.c", "model_variables.c", "model.c")
 
 _CAPABILITIES = {
     "canGetAndSetFMUstate": "true",

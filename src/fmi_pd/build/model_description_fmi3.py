@@ -20,7 +20,7 @@ __all__ = ["model_description3_xml", "build_description3_xml", "SOURCE_FILES3", 
            "time_value_reference"]
 
 #: The C files compiled into every FMI 3.0 plant (listed in ``sources/buildDescription.xml``).
-SOURCE_FILES3 = ("framework3.c", "model_support.c", "model_variables.c", "model.c")
+SOURCE_FILES3 = ("framework_fmi3.c", "model_support.c", "model_variables.c", "model.c")
 
 #: Name of the independent variable.
 TIME_NAME = "time"

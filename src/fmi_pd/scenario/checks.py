@@ -31,9 +31,12 @@ class CheckOutcome:
     passed: bool
     time: float  # where the value occurred
     threshold: float | None = None  # settles: the level
+    note: str = ""  # why there is no value (a bound the design could not give)
 
     def describe(self) -> str:
         verdict = "PASS" if self.passed else "FAIL"
+        if self.note:
+            return f"{verdict} {self.name}: {self.note}"
         expected = "" if self.expect == "hold" else " (expected to be violated)"
         if self.kind == "settles":
             when = f"from t = {self.value:.4g}" if math.isfinite(self.value) else \
@@ -86,11 +89,21 @@ def settling_time(time: np.ndarray, values: np.ndarray, threshold: float) -> flo
 
 
 def evaluate_checks(scenario: Scenario, result: np.ndarray, failed: bool,
-                    bounds: Mapping[str, float]) -> tuple[CheckOutcome, ...]:
-    """Hold `result` against the scenario's checks (``failed``: the run stopped early)."""
+                    bounds: Mapping[str, float],
+                    unbounded: str = "the design gave no bound") -> tuple[CheckOutcome, ...]:
+    """Hold `result` against the scenario's checks (``failed``: the run stopped early).
+
+    A check whose bound is a design quantity missing from `bounds` fails, saying
+    `unbounded` (why the design gave none).
+    """
     outcomes = []
     time = result["time"]
     for check in scenario.checks:
+        if isinstance(check.bound, str) and check.bound not in bounds:
+            outcomes.append(CheckOutcome(check.name, check.kind, math.nan, math.nan,
+                                         check.expect, False, math.nan, check.threshold,
+                                         note=f"no {check.bound} bound: {unbounded}"))
+            continue
         norm = signal_norm(result, scenario, check.signal)
         window = time >= check.after - 1e-12
         values = norm[window] if window.any() else norm[-1:]

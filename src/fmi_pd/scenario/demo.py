@@ -11,13 +11,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmi_pd.sim.results import write_csv
 from fmi_pd.build import build_fmu, builtin_models
-from fmi_pd.plots import plot_majorant, plot_run
-from fmi_pd.scenario.reproduce import shipped_scenarios
-from fmi_pd.scenario.runs import RunResult, run_scenario
+from fmi_pd.scenario.design_step import DesignReport
 from fmi_pd.scenario.format import load_scenario
-from fmi_pd.scenario.design_step import DesignReport, design_scenario
+from fmi_pd.scenario.pipeline import simulate_scenario, write_outputs
+from fmi_pd.scenario.reproduce import shipped_scenarios
+from fmi_pd.scenario.runs import RunResult
 
 __all__ = ["DemoResult", "run_demo", "DEMO_SCENARIO"]
 
@@ -47,14 +46,6 @@ def run_demo(out_dir: str | Path = "results/demo", fmu_dir: str | Path = "fmus")
     """Build every plant FMU into `fmu_dir` and run :data:`DEMO_SCENARIO` into `out_dir`."""
     fmus = tuple(build_fmu(model, fmu_dir) for model in builtin_models())
     (path,) = [p for p in shipped_scenarios() if p.stem == DEMO_SCENARIO]
-    scenario = load_scenario(path)
-    design = design_scenario(scenario)
-    run = run_scenario(scenario, bounds=design.bounds)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    csv = out / f"{scenario.name}.csv"
-    write_csv(run.result, csv)
-    files = (csv, plot_run(run.result, scenario.title, out / f"{scenario.name}.png", design.e_bound,
-                      [f"plant.{n}" for n in scenario.plant.y]),
-             plot_majorant(design, out / f"{scenario.name}_majorant.png"))
-    return DemoResult(fmus=fmus, design=design, run=run, files=files)
+    outcome = simulate_scenario(load_scenario(path))
+    files = tuple(write_outputs(outcome, out_dir))
+    return DemoResult(fmus=fmus, design=outcome.design, run=outcome.run, files=files)

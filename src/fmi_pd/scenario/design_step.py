@@ -30,10 +30,10 @@ from fmi_pd.design import (
     synthesize_gain,
     tracking_bounds,
 )
-from fmi_pd.plant.fmu_plant import FMUPlant, fmu_plant
 from fmi_pd.errors import InputError
 from fmi_pd.fmi import read_archive
-from fmi_pd.scenario.runs import make_reference, plant_fmu_path
+from fmi_pd.plant import FMUPlant, estimate_positivity, fmu_plant
+from fmi_pd.scenario.factories import build_loop, make_reference, plant_fmu_path
 from fmi_pd.scenario.format import DesignSpec, Scenario, load_scenario
 
 __all__ = ["DesignReport", "design_scenario"]
@@ -86,10 +86,13 @@ class DesignReport:
             return "n/a" if x is None else f"{x:.6g}"
         out = [f"{self.scenario}: design",
                f"  gain form        {self.form}",
-               f"  g used           {fmt(self.g)}   (smallest meeting eq. 2: {fmt(self.g_min)})",
-               f"  positivity       {'holds' if self.feasible else 'FAILS'}: lambda_min(FG + G'F') - 2 "
-               f"= {self.margin:.4g} at {self._where()}",
-               f"  guarantee        {self.guarantee} ({self.n_points} points)"]
+               f"  g used           {fmt(self.g)}   (smallest meeting eq. 2: {fmt(self.g_min)})"]
+        if self.n_points:
+            out += [f"  positivity       {'holds' if self.feasible else 'FAILS'}: "
+                    f"lambda_min(FG + G'F') - 2 = {self.margin:.4g} at {self._where()}",
+                    f"  guarantee        {self.guarantee} ({self.n_points} points)"]
+        else:
+            out.append(f"  positivity       not checked (guarantee: {self.guarantee})")
         if self.rho1 is not None:
             out += [f"  majorant (eq. 51, a = {self.a:g}): rho1 = {fmt(self.rho1)}, rho2 = {fmt(self.rho2)}, "
                     f"a_breve = {fmt(self.a_breve)}",
@@ -108,18 +111,8 @@ class DesignReport:
 
 
 def _region(spec: DesignSpec, m: int):
-    region = spec.region
-
-    def ranges(key):
-        value = region.get(key)
-        if value is None:
-            return None
-        value = [tuple(map(float, v)) for v in value] if isinstance(value[0], list) else tuple(map(float, value))
-        return value
-
-    t = region.get("t", 0.0)
-    t = float(t) if isinstance(t, (int, float)) else tuple(map(float, t))
-    return state_region(m, t=t, y=ranges("y"), dy=ranges("dy"))
+    region = spec.region  # checked by the loader: t a time or (t0, t1), y and dy ranges
+    return state_region(m, t=region.get("t", 0.0), y=region.get("y"), dy=region.get("dy"))
 
 
 def _form(spec: DesignSpec, plant: FMUPlant, scenario: Scenario):
@@ -165,9 +158,6 @@ def _estimated_design(scenario: Scenario, fmu) -> DesignReport:
     """eq. 2 estimated along a nominal run of a CS-only FMU that can save its state."""
     from itertools import product
 
-    from fmi_pd.plant.cs_estimate import estimate_positivity
-    from fmi_pd.scenario.runs import build_loop
-
     spec, m = scenario.design, scenario.plant.m
     G0 = {"identity": lambda: np.eye(m), "diagonal": lambda: np.diag(spec.weights),
           "constant": lambda: np.array(spec.G0)}.get(spec.form)
@@ -197,6 +187,16 @@ def _estimated_design(scenario: Scenario, fmu) -> DesignReport:
                  f"estimate, not a guarantee; {_cannot_certify(fmu, 'can').split(': ', 1)[1]}"))
 
 
+def _uncertified(scenario: Scenario, message: str) -> DesignReport:
+    """The report of a design that cannot be made (no F and f to probe)."""
+    spec = scenario.design
+    return DesignReport(
+        scenario=scenario.name, form=spec.form, g=spec.g, g_min=None, feasible=False,
+        margin=math.nan, worst_point={}, guarantee="none", n_points=0, a=spec.a, rho1=None,
+        rho2=None, a_breve=None, e_bound=None, de_bound=None, t5=None, t50=None, curve=None,
+        message=message)
+
+
 def design_scenario(scenario: Scenario | str, majorant: bool = True) -> DesignReport:
     """Design a scenario's gain and bounds (see the module docstring).
 
@@ -215,7 +215,7 @@ def design_scenario(scenario: Scenario | str, majorant: bool = True) -> DesignRe
     if cs_state == "can":
         return _estimated_design(scenario, fmu)
     if cs_state == "cannot":
-        raise InputError(_cannot_certify(fmu, "cannot"))
+        return _uncertified(scenario, _cannot_certify(fmu, "cannot"))
     disturbance = parameter_box(dict(spec.disturbance)) if spec.disturbance else None
     compensation = scenario.plant.gravity if spec.compensation == "gravity" else ()
     plant = fmu_plant(fmu, scenario.plant, disturbance, compensation)

@@ -10,33 +10,22 @@ scenario's maximum over another scenario's).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Callable
 
-from fmi_pd.plots import plot_majorant, plot_run
-from fmi_pd.scenario.runs import RunResult, run_scenario, signal_norm
-from fmi_pd.scenario.format import Scenario, load_scenario
-from fmi_pd.scenario.design_step import DesignReport, design_scenario
+from fmi_pd.files import atomic_write
+from fmi_pd.scenario.checks import signal_norm
+from fmi_pd.scenario.format import load_scenario
+from fmi_pd.scenario.pipeline import ScenarioOutcome, simulate_scenario, write_outputs
 
-__all__ = ["shipped_scenarios", "ScenarioOutcome", "reproduce", "write_report"]
+__all__ = ["shipped_scenarios", "reproduce", "write_report"]
 
 
 def shipped_scenarios() -> list[Path]:
     """The scenarios that ship with fmi-pd (one per application and appendix example)."""
     root = Path(str(resources.files("fmi_pd.scenarios")))
     return sorted(root.glob("*.toml"))
-
-
-@dataclass
-class ScenarioOutcome:
-    """One scenario of the reproduction: its run, its design (if any), its figures."""
-
-    scenario: Scenario
-    run: RunResult
-    design: DesignReport | None
-    figures: list[Path]
 
 
 def _computed(key: str, outcome: ScenarioOutcome, others: dict[str, ScenarioOutcome]) -> float | None:
@@ -95,9 +84,10 @@ def write_report(outcomes: list[ScenarioOutcome], path: Path) -> Path:
             lines += [f"### {o.scenario.name}", "", "```", *o.design.lines(), "```", ""]
     lines += ["## Figures", ""]
     for o in outcomes:
-        for figure in o.figures:
+        for figure in o.files:
             lines.append(f"![{o.scenario.name}]({figure.relative_to(path.parent)})")
-    path.write_text("\n".join(lines) + "\n")
+    with atomic_write(path) as stream:
+        stream.write("\n".join(lines) + "\n")
     return path
 
 
@@ -110,15 +100,9 @@ def reproduce(out_dir: str | Path = "results/reproduce", scenarios: list[Path] |
     paths = scenarios or shipped_scenarios()
     outcomes = []
     for i, path in enumerate(paths):
-        scenario = load_scenario(path)
-        design = design_scenario(scenario) if scenario.design is not None else None
-        run = run_scenario(scenario, bounds=design.bounds if design else {})
-        figures = [plot_run(run.result, scenario.title, figures_dir / f"{scenario.name}.png",
-                            design.e_bound if design else None,
-                            [f"plant.{n}" for n in scenario.plant.y])]
-        if design is not None and design.curve is not None:
-            figures.append(plot_majorant(design, figures_dir / f"{scenario.name}_majorant.png"))
-        outcomes.append(ScenarioOutcome(scenario, run, design, figures))
+        outcome = simulate_scenario(load_scenario(path))
+        write_outputs(outcome, figures_dir, csv=False)
+        outcomes.append(outcome)
         if progress:
             progress(i + 1, len(paths))
     return write_report(outcomes, out / "REPORT.md"), outcomes

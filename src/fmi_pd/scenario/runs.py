@@ -18,7 +18,6 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from fmi_pd.errors import InputError
 from fmi_pd.scenario.checks import CheckOutcome, evaluate_checks
 from fmi_pd.scenario.factories import build_loop
 from fmi_pd.scenario.format import Scenario, load_scenario
@@ -45,7 +44,8 @@ class RunResult:
 
 
 def run_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, float] | None = None,
-                 bounds: Mapping[str, float] | None = None) -> RunResult:
+                 bounds: Mapping[str, float] | None = None,
+                 unbounded: str = "the scenario was not designed") -> RunResult:
     """Simulate a scenario with some plant parameters overridden, and check the result.
 
     Parameters
@@ -56,24 +56,22 @@ def run_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, float]
         Plant parameter values for this run (a vertex of the uncertain box, say).
     bounds : mapping, optional
         ``{"theorem2.e": ..., "theorem2.de": ...}`` for checks that use the design's
-        bounds (computed by :func:`fmi_pd.scenario.design_step.design_scenario`).
+        bounds (computed by :func:`fmi_pd.scenario.design_step.design_scenario`); a check
+        whose bound is missing fails, saying `unbounded`.
+    unbounded : str
+        Why the bounds are missing, for those checks' verdicts.
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     if overrides:
         scenario = scenario.with_parameters(overrides)
-    needed = {c.bound for c in scenario.checks if isinstance(c.bound, str)}
-    missing = needed - set(bounds or {})
-    if missing:
-        raise InputError(f"{scenario.path}: checks use {sorted(missing)[0]!r}; compute the "
-                         f"design first (fmi_pd.scenario.design_step.design_scenario)")
     loop = build_loop(scenario)
     error = None
     try:
         result = loop.run(scenario.stop_time)
     except SimulationError as exc:
         result, error = exc.result, str(exc)
-    checks = evaluate_checks(scenario, result, error is not None, bounds or {})
+    checks = evaluate_checks(scenario, result, error is not None, bounds or {}, unbounded)
     return RunResult(scenario=scenario.name, parameters=dict(scenario.plant.parameters),
                      result=result, checks=checks, error=error, bounds=dict(bounds or {}))
 
@@ -94,16 +92,17 @@ def box_points(scenario: Scenario, samples: int = 0, seed: int = 0) -> list[dict
 
 
 def _run_worker(args: tuple) -> RunResult:
-    scenario, overrides, bounds = args
-    return run_scenario(scenario, overrides, bounds)
+    return run_scenario(*args)
 
 
 def run_box(scenario: Scenario, bounds: Mapping[str, float] | None = None, samples: int = 0,
             seed: int = 0, workers: int | None = None,
-            progress: Callable[[int, int], None] | None = None) -> list[RunResult]:
+            progress: Callable[[int, int], None] | None = None,
+            unbounded: str = "the scenario was not designed") -> list[RunResult]:
     """Run at every point of :func:`box_points`, in worker processes (``workers=1``: in this
     process); the scenario itself (not its file) goes to the workers."""
-    jobs = [(scenario, p, dict(bounds or {})) for p in box_points(scenario, samples, seed)]
+    jobs = [(scenario, p, dict(bounds or {}), unbounded)
+            for p in box_points(scenario, samples, seed)]
     workers = workers if workers is not None else min(len(jobs), os.cpu_count() or 1)
     results: list[RunResult] = []
     if workers <= 1 or len(jobs) == 1:

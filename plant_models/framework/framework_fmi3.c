@@ -1,6 +1,6 @@
 /*
  * The FMI 3.0 API (Model Exchange and Co-Simulation) of every fmi-pd plant: the FMI 3.0
- * counterpart of framework.c, built from the same model.c and generated tables.
+ * counterpart of framework_fmi2.c, built from the same model.c and generated tables.
  *
  * A model supplies only its variable tables (generated from model.toml) and
  * model_equations(); the FMI logic both versions share is in model_support.c: the call
