@@ -40,7 +40,7 @@ import pytest
 import robot_reference as rr
 from fmi_pd.design import majorant_curve, tracking_bounds
 from fmi_pd.plant.fmu_plant import fmu_plant
-from fmi_pd.scenario.factories import make_reference, plant_fmu_path
+from fmi_pd.scenario.factories import build_loop, make_reference, plant_fmu_path
 from fmi_pd.scenario.runs import RunResult, run_box, run_scenario
 from fmi_pd.scenario.format import Scenario, load_scenario
 
@@ -255,16 +255,18 @@ def test_a4_a5_track_in_the_workspace():
         e = max_norm(result.result, "pd.e")
         print(f"\n{name}: max|e_y| = {e:.4g}")
         assert result.passed and e < 0.005
-        pd = load(name).blocks["pd"]
-        assert pd["compensation"] is True and pd["G"]["form"].startswith("jacobian")
+        s = load(name)
+        assert s.blocks["pd"]["compensation"] is True and s.design.form.startswith("jacobian")
+        law = build_loop(s).blocks["pd"]  # the gain comes from [design]: g J^T or g J^-1
+        assert law.schedule is not None and law.schedule.g == s.design.g
 
 
 def test_a4_meets_condition_2_along_its_run_and_a5_does_not():
     """G_c = 43.994 J^T satisfies eq. 2 wherever the A4 run goes; G_d = 15.516 J^-1 fails it
     (lambda_min < 0) along the A5 run -- the design core found no g > 0 for G_d -- and still
     tracks: condition 2 is sufficient, not necessary."""
-    g_c = load("app3_a4").blocks["pd"]["G"]["g"]
-    g_d = load("app3_a5").blocks["pd"]["G"]["g"]
+    g_c = load("app3_a4").design.g
+    g_d = load("app3_a5").design.g
     lam_c = lambda_min_FG(_rows(run("app3_a4").result, 1000), lambda J: g_c * J.T)
     lam_d = lambda_min_FG(_rows(run("app3_a5").result, 1000), lambda J: g_d * np.linalg.inv(J))
     print(f"\nlambda_min along A4: {lam_c.min():.4g}, along A5: {lam_d.max():.4g} (max)")
@@ -279,7 +281,7 @@ def test_a6_constant_gain_meets_condition_2_in_the_eq67_neighbourhood():
     |beta_i - r_beta_i| <= 15, 15, 25 deg at 8 reference times, the 4 payload vertices."""
     s = load("app3_a6")
     G_e = s.design.g * np.array(s.design.G0)
-    np.testing.assert_allclose(s.blocks["pd"]["G"], G_e, atol=1e-12)  # the law uses 5.143 G0
+    np.testing.assert_array_equal(build_loop(s).blocks["pd"].matrix, G_e)  # the law's is g G0
     r_beta = inverse_kinematics(make_reference(s.reference, 3)(np.linspace(0, s.stop_time, 8)).r)
     width = np.radians([15.0, 15.0, 25.0])
     grid = np.array(list(itertools.product((-1.0, 0.0, 1.0), repeat=3))) * width

@@ -28,6 +28,7 @@ from fmi_pd.design.linear import (
 )
 from fmi_pd.design.linearizing import remark5_constants
 from fmi_pd.scenario.expressions import parse_expression
+from fmi_pd.scenario.factories import build_loop
 from fmi_pd.scenario.runs import RunResult, run_scenario
 from fmi_pd.scenario.format import Scenario, load_scenario
 
@@ -76,10 +77,9 @@ def test_app4_copies_differ_from_a5_only_in_a():
     base = scenario("app4_a5")
     for a in (10.0, 20.0):
         copy = scenario(f"app4_a{a:g}")
-        assert copy.blocks["pd"]["a"] == copy.design.a == a
+        assert copy.design.a == a and build_loop(copy).blocks["pd"].a == a
         same = replace(copy, path=base.path, title=base.title, paper_values=base.paper_values,
                        plant=replace(copy.plant, where=base.plant.where),
-                       blocks={**copy.blocks, "pd": {**copy.blocks["pd"], "a": 5.0}},
                        design=replace(copy.design, a=5.0))
         assert same == base
 
@@ -276,10 +276,10 @@ def _switching_metrics(result: RunResult, law: str, applied: str) -> dict[str, f
 
 def test_exA6_is_eq18_with_the_smallest_gain_and_within_theorem2(a6_design):
     s = scenario("exA6")
-    pd = s.blocks["pd"]
+    pd = build_loop(s).blocks["pd"]  # a and G = g I from [design]
     # A28: 3 (10^2 e + 10 e') = G (2 a^2 e + 2 a e')
-    assert pd["G"] * 2 * pd["a"] ** 2 == pytest.approx(3 * 10 ** 2)
-    assert pd["G"] * 2 * pd["a"] == pytest.approx(3 * 10)
+    assert pd.matrix[0, 0] * 2 * pd.a ** 2 == pytest.approx(3 * 10 ** 2)
+    assert pd.matrix[0, 0] * 2 * pd.a == pytest.approx(3 * 10)
     print(f"\nexA6 design: {a6_design.message}; rho1 = {a6_design.rho1:.4f}, "
           f"|e| <= {a6_design.e_bound:.4f}, |de| <= {a6_design.de_bound:.4f}")
     assert a6_design.feasible
@@ -295,13 +295,13 @@ def test_exA6_is_eq18_with_the_smallest_gain_and_within_theorem2(a6_design):
 
 def _zoh_spectral_radius(T: float, s: Scenario) -> float:
     """The PD of A28 sampled with period T (ZOH) on eq. A25 linearised at y = 0."""
-    p, pd = s.plant.parameters, s.blocks["pd"]
+    p, pd = s.plant.parameters, build_loop(s).blocks["pd"]
     M, K, g0 = p["M"], p["K"], p["g0"]
     A = np.array([[0.0, 1.0], [-g0, -K / M]])
     aug = np.zeros((3, 3))
     aug[:2, :2], aug[1, 2] = A, 1.0 / M
     E = expm(aug * T)
-    gain = pd["G"] * np.array([2 * pd["a"] ** 2, 2 * pd["a"]])
+    gain = pd.matrix[0, 0] * np.array([2 * pd.a ** 2, 2 * pd.a])
     return float(max(abs(np.linalg.eigvals(E[:2, :2] - np.outer(E[:2, 2], gain)))))
 
 

@@ -17,8 +17,9 @@ from typing import Callable, Protocol, Sequence, Union
 
 import numpy as np
 
-from fmi_pd.sim.block import Block, Floats, vector_names
+from fmi_pd.design.synthesis import GainForm
 from fmi_pd.errors import InputError
+from fmi_pd.sim.block import Block, Floats, vector_names
 
 __all__ = [
     "GainSchedule",
@@ -99,7 +100,20 @@ class FunctionGain:
         return np.asarray(self.function(t, z), dtype=float).reshape(self.shape)
 
 
-Gain = Union[float, Sequence[Sequence[float]], np.ndarray, GainSchedule]
+Gain = Union[float, Sequence[Sequence[float]], np.ndarray, GainSchedule, GainForm]
+
+
+def _from_form(form: GainForm, m: int) -> np.ndarray | GainSchedule:
+    """The PD law's gain of a design's gain form: its matrix, or the schedule that computes
+    ``g J^T`` / ``g J^-1`` from the plant's Jacobian outputs."""
+    if form.kind == "constant":
+        return form.scale * np.asarray(form.constant, dtype=float)
+    if form.kind == "jacobian_transpose":
+        return JacobianTransposeGain(form.scale, m=m)
+    if form.kind == "jacobian_inverse":
+        return JacobianInverseGain(form.scale, m=m)
+    raise InputError(f"PDLaw: the gain {form.name} is a function of the plant's state, which "
+                     f"the PD law cannot compute from its inputs")
 
 
 class PDLaw(Block):
@@ -109,8 +123,10 @@ class PDLaw(Block):
     ----------
     a : float
         The design parameter (Theorems 1, 2: ``||e|| <= rho_1 / a``).
-    G : float, matrix (r, m) or GainSchedule
-        The gain satisfying the positivity condition (2). A number means ``G I``.
+    G : float, matrix (r, m), GainSchedule or GainForm
+        The gain satisfying the positivity condition (2). A number means ``G I``; a design's
+        :class:`~fmi_pd.design.synthesis.GainForm` (``form.scaled(g)``) is its matrix, or
+        ``g J^T`` / ``g J^-1`` of the inputs ``J11 .. Jmm``.
     m : int
         Number of tracked outputs (ignored when `G` is a matrix or schedule).
     compensation : bool
@@ -140,6 +156,8 @@ class PDLaw(Block):
         if not a > 0:
             raise InputError(f"PDLaw: a must be > 0, got {a}")
         self.a, self.compensation = float(a), bool(compensation)
+        if isinstance(G, GainForm):
+            G = _from_form(G, m)
         self.schedule: GainSchedule | None = None
         self.matrix: np.ndarray | None = None
         if hasattr(G, "input_names") and callable(G):

@@ -52,6 +52,7 @@ from fmi_pd.design.positivity import (
 from fmi_pd.errors import InputError
 
 __all__ = [
+    "GAIN_KINDS",
     "GainForm",
     "GainDesign",
     "identity_form",
@@ -67,22 +68,35 @@ __all__ = [
 MatrixFunction = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 
 
+#: The kinds of gain forms: a constant matrix, ``g J^T`` and ``g J^-1`` of the Jacobian the
+#: plant outputs (Remark 6 (ii), eqs. 64, 65), or another function of the state.
+GAIN_KINDS = ("constant", "jacobian_transpose", "jacobian_inverse", "function")
+
+
 @dataclass(frozen=True, eq=False)
 class GainForm:
     """A gain shape ``G0(t, y, dy)`` (``r x m``) scaled by the synthesised ``g``.
+
+    The one gain type of the design and of the PD law
+    (:class:`~fmi_pd.blocks.pd.PDLaw` takes ``form.scaled(g)``): a constant form is its
+    matrix; a Jacobian form is computed by the PD law from the Jacobian the plant outputs.
 
     Attributes
     ----------
     name : str
         Label of the form, e.g. ``"g*I"``.
     function : callable or None
-        ``G0(t, y, dy)``; ``None`` for a constant form.
+        ``G0(t, y, dy)`` for the design's probing; ``None`` for a constant form (and for a
+        Jacobian form that only a PD law evaluates, see :meth:`portable`).
     constant : ndarray or None
         The constant ``G0`` of a constant form.
     square : bool
         Whether the form only exists for a square ``F`` (``m == r``).
     scale : float
         Factor applied to ``G0`` (1 for a form, ``g`` for :meth:`scaled`).
+    kind : str
+        One of :data:`GAIN_KINDS` (``"constant"`` when `constant` is given, else
+        ``"function"`` unless said otherwise).
     """
 
     name: str
@@ -90,6 +104,34 @@ class GainForm:
     constant: np.ndarray | None = None
     square: bool = False
     scale: float = 1.0
+    kind: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.kind:
+            object.__setattr__(self, "kind", "constant" if self.constant is not None
+                               else "function")
+        if self.kind not in GAIN_KINDS:
+            raise InputError(f"gain form {self.name!r}: kind must be one of "
+                             f"{', '.join(GAIN_KINDS)}, got {self.kind!r}")
+
+    @property
+    def g(self) -> float:
+        """The scale ``g`` (1 for an unscaled form)."""
+        return self.scale
+
+    def portable(self) -> GainForm:
+        """The same gain without the design's probing function: plain data that a worker
+        process or a PD law receives (a constant or a Jacobian form).
+
+        Raises
+        ------
+        InputError
+            For a form that is some other function of the state (a PD law cannot compute it).
+        """
+        if self.kind == "function":
+            raise InputError(f"gain {self.name}: a function of the plant's state, which a PD "
+                             f"law cannot compute from its inputs")
+        return GainForm(self.name, None, self.constant, self.square, self.scale, self.kind)
 
     def __call__(self, t: float, y: np.ndarray, dy: np.ndarray) -> np.ndarray:
         """``scale * G0(t, y, dy)``, shape ``(r, m)``."""
@@ -106,7 +148,7 @@ class GainForm:
     def scaled(self, g: float) -> GainForm:
         """The gain ``g * G0`` as a form (usable wherever a gain is expected)."""
         return GainForm(f"{g:.6g}*{self.name}", self.function, self.constant, self.square,
-                        self.scale * float(g))
+                        self.scale * float(g), self.kind)
 
 
 def identity_form(m: int) -> GainForm:
@@ -120,14 +162,18 @@ def diagonal_form(w: Sequence[float]) -> GainForm:
                     constant=np.diag(np.asarray(w, dtype=float)), square=True)
 
 
-def jacobian_transpose_form(J: Callable[[np.ndarray], np.ndarray]) -> GainForm:
-    """``G0 = J(y)^T`` (Remark 6 (ii), eq. 64); ``J(y)`` is ``m x r``."""
-    return GainForm("g*J^T", function=lambda t, y, dy: np.asarray(J(y), dtype=float).T)
+def jacobian_transpose_form(J: Callable[[np.ndarray], np.ndarray] | None = None) -> GainForm:
+    """``G0 = J(y)^T`` (Remark 6 (ii), eq. 64); ``J(y)`` is ``m x r`` (None: for a PD law,
+    which reads J from the plant)."""
+    function = None if J is None else (lambda t, y, dy: np.asarray(J(y), dtype=float).T)
+    return GainForm("g*J^T", function=function, kind="jacobian_transpose")
 
 
-def jacobian_inverse_form(J: Callable[[np.ndarray], np.ndarray]) -> GainForm:
-    """``G0 = J(y)^{-1}`` (eq. 65; needs a square ``F``)."""
-    return GainForm("g*J^-1", function=lambda t, y, dy: np.linalg.inv(J(y)), square=True)
+def jacobian_inverse_form(J: Callable[[np.ndarray], np.ndarray] | None = None) -> GainForm:
+    """``G0 = J(y)^{-1}`` (eq. 65; needs a square ``F``; J None as for
+    :func:`jacobian_transpose_form`)."""
+    function = None if J is None else (lambda t, y, dy: np.linalg.inv(J(y)))
+    return GainForm("g*J^-1", function=function, square=True, kind="jacobian_inverse")
 
 
 def constant_form(G0: np.ndarray, name: str = "g*G0") -> GainForm:

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from fmi_pd.design import (
+    GainForm,
     MajorantCurve,
     constant_form,
     diagonal_form,
@@ -33,7 +34,7 @@ from fmi_pd.design import (
 from fmi_pd.errors import InputError
 from fmi_pd.fmi import read_archive
 from fmi_pd.plant import FMUPlant, estimate_positivity, fmu_plant
-from fmi_pd.scenario.factories import build_loop, make_reference, plant_fmu_path
+from fmi_pd.scenario.factories import build_loop, make_reference, plant_fmu_path, spec_gain
 from fmi_pd.scenario.format import DesignSpec, Scenario, load_scenario
 
 __all__ = ["DesignReport", "design_scenario"]
@@ -62,6 +63,7 @@ class DesignReport:
     t50: float | None
     curve: MajorantCurve | None
     message: str
+    gain: GainForm | None = None  # the gain used, for the PD law (plain data)
 
     @property
     def bounds(self) -> dict[str, float]:
@@ -182,6 +184,7 @@ def _estimated_design(scenario: Scenario, fmu) -> DesignReport:
         margin=float(margin), worst_point=estimate.worst_point, guarantee="estimated",
         n_points=estimate.n_points, a=spec.a, rho1=None, rho2=None, a_breve=None,
         e_bound=None, de_bound=None, t5=None, t50=None, curve=None,
+        gain=None if g is None else GainForm(f"g*{spec.form}", constant=G0).scaled(g),
         message=(f"F estimated by short steps from saved states at {estimate.n_points} points "
                  f"of a nominal run: eq. 2 is {'met' if feasible else 'NOT met'} there, an "
                  f"estimate, not a guarantee; {_cannot_certify(fmu, 'can').split(': ', 1)[1]}"))
@@ -194,7 +197,7 @@ def _uncertified(scenario: Scenario, message: str) -> DesignReport:
         scenario=scenario.name, form=spec.form, g=spec.g, g_min=None, feasible=False,
         margin=math.nan, worst_point={}, guarantee="none", n_points=0, a=spec.a, rho1=None,
         rho2=None, a_breve=None, e_bound=None, de_bound=None, t5=None, t50=None, curve=None,
-        message=message)
+        message=message, gain=spec_gain(spec, scenario.plant.m))
 
 
 def design_scenario(scenario: Scenario | str, majorant: bool = True) -> DesignReport:
@@ -260,4 +263,5 @@ def design_scenario(scenario: Scenario | str, majorant: bool = True) -> DesignRe
         rho1=bounds.rho1 if bounds else None, rho2=bounds.rho2 if bounds else None,
         a_breve=bounds.a_breve if bounds else None, e_bound=bounds.e_bound if bounds else None,
         de_bound=bounds.de_bound if bounds else None, t5=bounds.t5 if bounds else None,
-        t50=bounds.t50 if bounds else None, curve=curve, message=message)
+        t50=bounds.t50 if bounds else None, curve=curve, message=message,
+        gain=None if g is None or form.kind == "function" else form.scaled(g).portable())

@@ -23,8 +23,14 @@ from fmi_pd.blocks import (
 )
 from fmi_pd.build import builtin_fmu, builtin_models
 from fmi_pd.design import (
+    GainForm,
     bessel_reference,
+    constant_form,
+    diagonal_form,
     function_reference,
+    identity_form,
+    jacobian_inverse_form,
+    jacobian_transpose_form,
     left_extended,
     spline_reference,
     time_scaled,
@@ -33,10 +39,10 @@ from fmi_pd.errors import InputError
 from fmi_pd.fmi import read_description
 from fmi_pd.plant import check_mapping
 from fmi_pd.scenario.expressions import parse_expression
-from fmi_pd.scenario.format import ReferenceSpec, Scenario
+from fmi_pd.scenario.format import DesignSpec, ReferenceSpec, Scenario
 from fmi_pd.sim import FMUBlock, Loop
 
-__all__ = ["build_loop", "scenario_fmu", "plant_fmu_path", "make_reference"]
+__all__ = ["build_loop", "scenario_fmu", "plant_fmu_path", "make_reference", "spec_gain"]
 
 
 
@@ -103,10 +109,39 @@ def _gain(where: str, G: Any, m: int):
     return G
 
 
-def _block(name: str, table: Mapping[str, Any], scenario: Scenario):
+def spec_gain(spec: DesignSpec, m: int) -> GainForm | None:
+    """The gain ``g G0`` a ``[design]`` table states without probing the plant: its form
+    (identity, diagonal, constant, or a Jacobian form) scaled by its ``g``; None when it gives
+    no ``g`` or its form needs the plant (nominal or pseudo inverse)."""
+    forms = {"identity": lambda: identity_form(m), "diagonal": lambda: diagonal_form(spec.weights),
+             "constant": lambda: constant_form(np.array(spec.G0)),
+             "jacobian_transpose": jacobian_transpose_form,
+             "jacobian_inverse": jacobian_inverse_form}
+    if spec.g is None or spec.form not in forms:
+        return None
+    return forms[spec.form]().scaled(spec.g)
+
+
+def _designed_pd(where: str, kwargs: dict[str, Any], scenario: Scenario,
+                 gain: GainForm | None) -> dict[str, Any]:
+    """A PD law's keys in a scenario with a ``[design]``: ``G`` and ``a`` come from there."""
+    for key in ("G", "a"):
+        if key in kwargs:
+            raise InputError(f"{where} {key}: comes from [design] (form, g, a); do not restate "
+                             f"it here")
+    gain = gain if gain is not None else spec_gain(scenario.design, scenario.plant.m)
+    if gain is None:
+        raise InputError(f"{where} G: [design] gives no g and no design was run to find one")
+    return {**kwargs, "G": gain, "a": scenario.design.a, "m": kwargs.get("m", scenario.plant.m)}
+
+
+def _block(name: str, table: Mapping[str, Any], scenario: Scenario,
+           gain: GainForm | None = None):
     where = f"{scenario.path} [blocks.{name}]"
     kwargs = {k: v for k, v in table.items() if k != "type"}
     kind = table["type"]
+    if kind == "PDLaw" and scenario.design is not None:
+        kwargs = _designed_pd(where, kwargs, scenario, gain)
     if kind == "FMU":
         fmu = kwargs.pop("fmu", None)
         if not isinstance(fmu, str):
@@ -129,7 +164,7 @@ def _block(name: str, table: Mapping[str, Any], scenario: Scenario):
     if kind not in BLOCK_TYPES:
         raise InputError(f"{where}: unknown type {kind!r} (known: FMU, "
                          f"{', '.join(sorted(BLOCK_TYPES))})")
-    if "G" in kwargs:
+    if "G" in kwargs and not isinstance(kwargs["G"], GainForm):
         kwargs["G"] = _gain(where, kwargs["G"], scenario.plant.m)
     if isinstance(kwargs.get("reference"), str):
         expr = parse_expression(kwargs["reference"])
@@ -170,8 +205,16 @@ def _expand(loop: Loop, scenario: Scenario, port: str, inputs: bool) -> list[str
                      f"{'input' if inputs else 'output'} {name!r} ({', '.join(ports)})")
 
 
-def build_loop(scenario: Scenario) -> Loop:
-    """The :class:`~fmi_pd.sim.Loop` of a scenario (blocks ``plant``, ``ref`` and the rest)."""
+def build_loop(scenario: Scenario, gain: GainForm | None = None) -> Loop:
+    """The :class:`~fmi_pd.sim.Loop` of a scenario (blocks ``plant``, ``ref`` and the rest).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    gain : GainForm, optional
+        The designed gain (:attr:`DesignReport.gain`) of the PD law in a scenario with a
+        ``[design]``; by default the one the ``[design]`` table states (:func:`spec_gain`).
+    """
     loop = Loop(step=scenario.step, integrator=scenario.integrator)
     plant = scenario.plant
     readable = [*plant.y, *plant.dy, *plant.jacobian, *plant.gravity]
@@ -186,7 +229,7 @@ def build_loop(scenario: Scenario) -> Loop:
     if scenario.reference is not None:
         loop.add("ref", ReferenceSignal(make_reference(scenario.reference, plant.m), plant.m))
     for name, table in scenario.blocks.items():
-        loop.add(name, _block(name, table, scenario))
+        loop.add(name, _block(name, table, scenario, gain))
     for target, source in scenario.connect.items():
         targets = _expand(loop, scenario, target, inputs=True)
         sources = [p for s in ([source] if isinstance(source, str) else source)

@@ -72,7 +72,7 @@ def simulate_scenario(scenario: Scenario, design: DesignReport | None = None) ->
     if design is None:
         design = design_if_needed(scenario)
     run = run_scenario(scenario, bounds=design.bounds if design else {},
-                       unbounded=_unbounded(design))
+                       unbounded=_unbounded(design), gain=design.gain if design else None)
     return ScenarioOutcome(scenario, design, run)
 
 
@@ -82,7 +82,8 @@ def check_scenario(scenario: Scenario, samples: int = 0, seed: int = 0,
     """Design once for the whole box, then run and check at every point of it."""
     design = design_if_needed(scenario)
     runs = run_box(scenario, design.bounds if design else {}, samples=samples, seed=seed,
-                   workers=workers, progress=progress, unbounded=_unbounded(design))
+                   workers=workers, progress=progress, unbounded=_unbounded(design),
+                   gain=design.gain if design else None)
     return BoxOutcome(scenario, design, runs)
 
 

@@ -18,6 +18,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from fmi_pd.design import GainForm
 from fmi_pd.scenario.checks import CheckOutcome, evaluate_checks
 from fmi_pd.scenario.factories import build_loop
 from fmi_pd.scenario.format import Scenario, load_scenario
@@ -45,7 +46,8 @@ class RunResult:
 
 def run_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, float] | None = None,
                  bounds: Mapping[str, float] | None = None,
-                 unbounded: str = "the scenario was not designed") -> RunResult:
+                 unbounded: str = "the scenario was not designed",
+                 gain: GainForm | None = None) -> RunResult:
     """Simulate a scenario with some plant parameters overridden, and check the result.
 
     Parameters
@@ -60,12 +62,14 @@ def run_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, float]
         whose bound is missing fails, saying `unbounded`.
     unbounded : str
         Why the bounds are missing, for those checks' verdicts.
+    gain : GainForm, optional
+        The designed gain of the PD law (see :func:`~fmi_pd.scenario.factories.build_loop`).
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     if overrides:
         scenario = scenario.with_parameters(overrides)
-    loop = build_loop(scenario)
+    loop = build_loop(scenario, gain)
     error = None
     try:
         result = loop.run(scenario.stop_time)
@@ -98,10 +102,11 @@ def _run_worker(args: tuple) -> RunResult:
 def run_box(scenario: Scenario, bounds: Mapping[str, float] | None = None, samples: int = 0,
             seed: int = 0, workers: int | None = None,
             progress: Callable[[int, int], None] | None = None,
-            unbounded: str = "the scenario was not designed") -> list[RunResult]:
+            unbounded: str = "the scenario was not designed",
+            gain: GainForm | None = None) -> list[RunResult]:
     """Run at every point of :func:`box_points`, in worker processes (``workers=1``: in this
     process); the scenario itself (not its file) goes to the workers."""
-    jobs = [(scenario, p, dict(bounds or {}), unbounded)
+    jobs = [(scenario, p, dict(bounds or {}), unbounded, gain)
             for p in box_points(scenario, samples, seed)]
     workers = workers if workers is not None else min(len(jobs), os.cpu_count() or 1)
     results: list[RunResult] = []
