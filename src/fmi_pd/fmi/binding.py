@@ -16,6 +16,19 @@ Each subclass in :mod:`.fmi2` and :mod:`.fmi3` names its functions, its status v
 error type as class attributes, and defines the calls whose signatures differ (``do_step``,
 ``get``, ``set``, ...). Every per-step call is a direct ctypes call, without argument
 conversion, on arguments made in advance.
+
+Why the package's own bindings and not fmpy's ``FMU2Slave`` / ``FMU2Model`` (which offer the
+same calls): every instance fmi-pd makes runs on a hot path, the master's steps, the design's
+probes or the replay of the Co-Simulation estimate, and there fmpy's classes cost several times
+more. ``benchmarks/bench_bindings.py`` (medians of 5 interleaved repeats, 2-core machine):
+
+* a master step (set the input, ``doStep``, get the outputs; the AGV FMU): own 3.9 us,
+  fmpy 10.4 us, 2.8 times longer;
+* a design probe (time, inputs, states, derivatives and 3 directional derivatives; the
+  Planar3Robot FMU): own 11.2 us, fmpy 60.1 us, 4.9 times longer.
+
+fmpy remains what reads and validates ``modelDescription.xml`` (:mod:`.description`) and
+names the platforms' binary folders.
 """
 
 from __future__ import annotations
