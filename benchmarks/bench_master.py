@@ -38,9 +38,9 @@ import numpy as np
 from fmpy import simulate_fmu
 
 from fmi_pd.blocks import PWM, DCMotor, Expression, PDLaw
-from fmi_pd.sim import FMUBlock, Loop
-from fmi_pd.fmi.fmi2 import FMU2Binary
 from fmi_pd.build import builtin_fmu
+from fmi_pd.fmi import initialize, load_binary, open_fmu
+from fmi_pd.sim import FMUBlock, Loop
 
 STEP = 1e-3  # the AGVDCMotor model's own communication step
 
@@ -72,11 +72,9 @@ def hand_written_loop(n: int) -> np.ndarray:
     arithmetic (PD of eq. 18 with ``a = 5``, ``G = 3``, a PWM of period ``10 h``), inlined.
     Returns the rows ``(t, y, dy, v)``; :func:`main` checks that they equal the master's.
     """
-    with FMU2Binary(builtin_fmu("AGVDCMotor")) as binary:
-        plant = binary.instantiate("CS", "plant")
-        plant.setup_experiment(0.0)
-        plant.enter_initialization_mode()
-        plant.exit_initialization_mode()
+    with load_binary(builtin_fmu("AGVDCMotor")) as binary:
+        plant = open_fmu(binary, "CS", "plant")
+        initialize(plant, 0.0)
         outputs, command = plant.real_values(["y", "dy"]), plant.real_values(["v"])
         y, v = outputs.values, command.values
         get, put, step = outputs.get, command.set, plant.do_step

@@ -34,9 +34,6 @@ names the platforms' binary folders.
 from __future__ import annotations
 
 import ctypes
-import shutil
-import tempfile
-import weakref
 from collections import deque
 from ctypes import c_double, c_size_t, c_uint, c_void_p
 from pathlib import Path
@@ -46,7 +43,7 @@ import numpy as np
 from fmpy.model_description import ModelDescription
 
 from fmi_pd.errors import InputError
-from fmi_pd.fmi.archive import extract_fmu
+from fmi_pd.fmi.archive import extract_fmu, extracted, library_path
 from fmi_pd.fmi.description import read_archive, read_description, state_names
 
 __all__ = [
@@ -115,14 +112,15 @@ def dlclose(library: ctypes.CDLL) -> None:
 class FMUBinaryBase:
     """The unzipped FMU and its loaded shared library, with every function of the table bound.
 
-    Subclasses set the class attributes and :meth:`_library_path`.
+    Subclasses set the class attributes.
 
     Parameters
     ----------
     fmu : str or Path
         A ``.fmu`` file of the subclass's FMI version (a binary for this platform inside).
     unzip_dir : str or Path, optional
-        Where to unzip it; a temporary folder (removed by :meth:`close`) by default.
+        Where to unzip it whole (a folder the caller owns); by default the FMU's shared
+        extraction (:func:`~fmi_pd.fmi.archive.extracted`: once per content and process tree).
     """
 
     #: Prefix of the ``fmiVersion`` this loader takes, e.g. ``"2."``.
@@ -150,19 +148,12 @@ class FMUBinaryBase:
                              f"this loader is {self.fmi_version_label}")
         self.model_description: ModelDescription = read_description(self.path)
         self.variables = {v.name: v for v in self.model_description.modelVariables}
-        self._own_dir = unzip_dir is None
-        self.unzip_dir = Path(tempfile.mkdtemp(prefix="fmi-pd-fmu-") if unzip_dir is None
-                              else unzip_dir)
         self._instances: list[FMUInstanceBase] = []
         self._libraries: dict[str, tuple[ctypes.CDLL, dict, dict]] = {}
-        # Remove our unzipped copy even if close() is never called (at the latest at exit).
-        self._remove_dir = weakref.finalize(self, shutil.rmtree, str(self.unzip_dir), True) \
-            if self._own_dir else None
-        try:
-            extract_fmu(self.path, self.unzip_dir)
-        except Exception:
-            self.close()
-            raise
+        if unzip_dir is None:
+            self.unzip_dir = extracted(self.path)
+        else:
+            self.unzip_dir = extract_fmu(self.path, unzip_dir)
 
     # -- loading --------------------------------------------------------------------
     def interface(self, kind: str):
@@ -186,9 +177,10 @@ class FMUBinaryBase:
                              f"{'Co-Simulation' if kind == 'CS' else 'Model Exchange'} interface")
         return interface
 
-    def _library_path(self, kind: str, identifier: str) -> Path:
-        """The unzipped shared library of interface `kind` (model identifier `identifier`)."""
-        raise NotImplementedError
+    def _library_path(self, kind: str) -> Path:
+        """The unzipped shared library of interface `kind`, checked to lie inside the folder."""
+        return library_path(self.archive, "CoSimulation" if kind == "CS" else "ModelExchange",
+                            self.unzip_dir)
 
     def functions(self, kind: str) -> dict:
         """The bound functions of the library of interface `kind` (loaded once).
@@ -212,7 +204,7 @@ class FMUBinaryBase:
         """
         identifier = self.interface(kind).modelIdentifier
         if identifier not in self._libraries:
-            library = ctypes.CDLL(str(self._library_path(kind, identifier)))
+            library = ctypes.CDLL(str(self._library_path(kind)))
             table, untyped = {}, {}
             for name, (restype, argtypes) in {**self.common_functions,
                                               **self.model_exchange_functions,
@@ -303,15 +295,14 @@ class FMUBinaryBase:
 
     # -- cleanup ----------------------------------------------------------------------
     def close(self) -> None:
-        """Free every instance, unload the libraries and remove the unzipped files."""
+        """Free every instance and unload the libraries (the extraction stays: it is shared,
+        and removed by the process that made it)."""
         for instance in self._instances:
             instance.free()
         self._instances.clear()
         for library, _, _ in self._libraries.values():
             dlclose(library)
         self._libraries.clear()
-        if self._remove_dir is not None:
-            self._remove_dir()
 
     def __enter__(self: _Binary) -> _Binary:
         return self

@@ -38,13 +38,10 @@ from ctypes import (
     c_double,
     c_int,
     c_size_t,
-    c_uint,
     c_void_p,
 )
-from pathlib import Path
 from typing import ClassVar, NamedTuple, Sequence
 
-from fmpy import platform, sharedLibraryExtension
 
 from fmi_pd.fmi.binding import (
     FMUBinaryBase,
@@ -53,7 +50,7 @@ from fmi_pd.fmi.binding import (
     as_pointer,
     status_name,
 )
-from fmi_pd.errors import FMUError, InputError
+from fmi_pd.errors import FMUError
 
 __all__ = [
     "FMIError",
@@ -228,14 +225,6 @@ class FMU2Binary(FMUBinaryBase):
         interface = super().interface(kind)
         self.archive.require_binary("CoSimulation" if kind == "CS" else "ModelExchange")
         return interface
-
-    def _library_path(self, kind: str, identifier: str) -> Path:
-        library_path = (self.unzip_dir / "binaries" / platform
-                        / f"{identifier}{sharedLibraryExtension}")
-        if not library_path.is_file():
-            raise InputError(f"{self.path}: no binary for platform {platform} "
-                             f"(binaries/{platform}/{library_path.name})")
-        return library_path
 
     def instantiate(self, kind: str = "CS", name: str | None = None,
                     logging_on: bool = False) -> FMU2Instance:

@@ -54,7 +54,6 @@ from ctypes import (
     c_size_t,
     c_void_p,
 )
-from pathlib import Path
 from typing import Sequence
 
 from fmi_pd.fmi.fmi2 import FMIError, LogRecord
@@ -195,10 +194,6 @@ class FMU3Binary(FMUBinaryBase):
     model_exchange_functions = _MODEL_EXCHANGE
     optional_functions = _OPTIONAL
     per_step_functions = _PER_STEP
-
-    def _library_path(self, kind: str, identifier: str) -> Path:
-        return self.unzip_dir / self.archive.require_binary("CoSimulation" if kind == "CS"
-                                                            else "ModelExchange")
 
     def instantiate(self, kind: str = "CS", name: str | None = None,
                     logging_on: bool = False) -> FMU3Instance:
