@@ -29,8 +29,8 @@ UTILITIES = {"errors", "tables", "files", "plots", "progress"}
 ALLOWED = {
     "errors": set(),
     "tables": {"errors"},
-    "files": set(),
-    "plots": set(),
+    "files": {"errors"},
+    "plots": {"files"},
     "progress": set(),
     "fmi": {"errors"},
     "design": {"errors"},

@@ -12,7 +12,7 @@ import sys
 from typing import Sequence
 
 from fmi_pd import __version__
-from fmi_pd.errors import EXIT_FAILED, EXIT_OK, FmiPdError, InputError
+from fmi_pd.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, FmiPdError, InputError
 
 __all__ = ["main"]
 
@@ -65,11 +65,22 @@ def _cmd_design(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    from fmi_pd.files import output_folder
     from fmi_pd.scenario.format import load_scenario
-    from fmi_pd.scenario.pipeline import simulate_scenario, write_outputs
+    from fmi_pd.scenario.pipeline import ScenarioOutcome, simulate_scenario, write_outputs
+    from fmi_pd.scenario.runs import RunsInterrupted
 
-    outcome = simulate_scenario(load_scenario(args.scenario))
-    csv, *figures = write_outputs(outcome, args.out)
+    scenario = load_scenario(args.scenario)
+    out = output_folder(args.out)
+    try:
+        outcome = simulate_scenario(scenario, timeout=args.timeout)
+    except RunsInterrupted as stop:  # keep the rows so far, marked incomplete
+        for run in stop.results:
+            partial = ScenarioOutcome(scenario, None, run)
+            for path in write_outputs(partial, out, figures=False, incomplete=True):
+                print(f"wrote {path} ({len(run.result)} rows, interrupted)", file=sys.stderr)
+        raise
+    csv, *figures = write_outputs(outcome, out)
     run = outcome.run
     print(f"wrote {csv} ({len(run.result)} rows)")
     for figure in figures:
@@ -83,19 +94,32 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
+    from fmi_pd.files import output_file
     from fmi_pd.progress import Progress
-    from fmi_pd.scenario.format import load_scenario
+    from fmi_pd.scenario.format import MAX_SAMPLES, load_scenario
     from fmi_pd.scenario.junit import write_junit
     from fmi_pd.scenario.pipeline import check_scenario
+    from fmi_pd.scenario.runs import RunsInterrupted
 
     scenario = load_scenario(args.scenario)
     if not scenario.checks:
         raise InputError(f"{scenario.path}: no [[check]] to hold the result against")
-    if args.samples < 0:
-        raise InputError(f"--samples: must be >= 0, got {args.samples}")
+    if not 0 <= args.samples <= MAX_SAMPLES:
+        raise InputError(f"--samples: must be between 0 and {MAX_SAMPLES}, got {args.samples}")
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers: must be >= 1, got {args.workers}")
+    junit = output_file(args.junit, "--junit") if args.junit else None
     progress = Progress(f"runs of {scenario.name}")
-    box = check_scenario(scenario, samples=args.samples, seed=args.seed, workers=args.workers,
-                         progress=progress.update)
+    try:
+        box = check_scenario(scenario, samples=args.samples, seed=args.seed,
+                             workers=args.workers, progress=progress.update,
+                             timeout=args.timeout)
+    except RunsInterrupted as stop:
+        progress.close()
+        if junit is not None and stop.results:
+            write_junit(scenario.name, stop.results, junit, incomplete="interrupted")
+            print(f"wrote {junit} (incomplete: interrupted)", file=sys.stderr)
+        raise
     progress.close()
     design = box.design
     if design is not None and design.bounds:
@@ -110,8 +134,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
     for run in box.runs:
         if run.error:
             print(f"  run at {run.parameters or 'nominal'} stopped: {run.error.splitlines()[0]}")
-    if args.junit:
-        write_junit(scenario.name, box.runs, args.junit)
+    if junit is not None:
+        write_junit(scenario.name, box.runs, junit)
     return EXIT_OK if box.passed else EXIT_FAILED
 
 
@@ -174,6 +198,9 @@ def _parser() -> argparse.ArgumentParser:
     simulate = commands.add_parser("simulate", help="co-simulate a scenario: CSV and figures")
     simulate.add_argument("scenario", help="a scenario .toml file")
     simulate.add_argument("--out", default="results", help="output folder (default: results)")
+    simulate.add_argument("--timeout", type=_seconds, default=None, metavar="SECONDS",
+                          help="wall-clock limit of the run and of the design (default: the "
+                          "scenario's [scenario] timeout, 600 s)")
     simulate.set_defaults(run=_cmd_simulate)
 
     check = commands.add_parser("check", help="simulate over the uncertain box and hold the "
@@ -183,6 +210,9 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--samples", type=int, default=0, help="random interior points besides the vertices")
     check.add_argument("--seed", type=int, default=0, help="seed of the interior points")
     check.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    check.add_argument("--timeout", type=_seconds, default=None, metavar="SECONDS",
+                       help="wall-clock limit of each run and of the design (default: the "
+                       "scenario's [scenario] timeout, 600 s)")
     check.set_defaults(run=_cmd_check)
 
     reproduce = commands.add_parser("reproduce", help="run every shipped scenario, write REPORT.md")
@@ -195,14 +225,34 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
+    return value
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code."""
+    """Run the command line; returns the exit code.
+
+    SIGINT and SIGTERM stop the command: every child process is ended, partial outputs are
+    written marked incomplete, and the exit code is 130.
+    """
+    from fmi_pd.children import terminate_on_sigterm
+
     args = _parser().parse_args(argv)
+    terminate_on_sigterm()
     try:
         return args.run(args)
     except FmiPdError as exc:
         print(f"fmi-pd: error: {exc}", file=sys.stderr)
         return exc.exit_code
+    except KeyboardInterrupt:
+        print("fmi-pd: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":  # pragma: no cover

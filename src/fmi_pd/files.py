@@ -13,7 +13,9 @@ import tempfile
 from pathlib import Path
 from typing import IO, Iterator
 
-__all__ = ["atomic_write"]
+from fmi_pd.errors import InputError
+
+__all__ = ["atomic_write", "output_folder", "output_file"]
 
 
 @contextlib.contextmanager
@@ -49,3 +51,46 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **open_kwargs) -> Ite
         with contextlib.suppress(FileNotFoundError):
             os.unlink(partial)
         raise
+
+
+def _writable(folder: Path, what: str) -> None:
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".fmi-pd-probe-")
+    except OSError as exc:
+        raise InputError(f"{what} {folder}: cannot write there ({exc.strerror})") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def output_folder(path: str | os.PathLike, what: str = "--out") -> Path:
+    """`path` as a folder to write into, made if missing; checked before any work starts.
+
+    Raises
+    ------
+    InputError
+        If it is an existing file, cannot be made, or cannot be written to.
+    """
+    folder = Path(path)
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"{what} {folder}: is a file, not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{what} {folder}: cannot make the folder ({exc.strerror})") from None
+    _writable(folder, what)
+    return folder
+
+
+def output_file(path: str | os.PathLike, what: str) -> Path:
+    """`path` as a file to write (its folder made if missing); checked before any work.
+
+    Raises
+    ------
+    InputError
+        If it is a folder, or its folder cannot be made or written to.
+    """
+    file = Path(path)
+    if file.is_dir():
+        raise InputError(f"{what} {file}: is a folder, not a file")
+    output_folder(file.parent if str(file.parent) else ".", what)
+    return file

@@ -8,6 +8,8 @@ from typing import Sequence
 
 import numpy as np
 
+from fmi_pd.files import atomic_write
+
 __all__ = ["plot_run", "plot_majorant"]
 
 
@@ -22,6 +24,17 @@ def _pyplot():
 
 def _group(names, prefix: str) -> list[str]:
     return [n for n in names if re.fullmatch(re.escape(prefix) + r"\d*", n)]
+
+
+def _save(fig, plt, path: str | Path) -> Path:
+    """Write `fig` as PNG to `path` through a temporary file (never a half-written figure)."""
+    path = Path(path)
+    try:
+        with atomic_write(path, "wb") as stream:
+            fig.savefig(stream, dpi=110, format="png")
+    finally:
+        plt.close(fig)
+    return path
 
 
 def plot_run(result: np.ndarray, title: str, path: str | Path, error_bound: float | None = None,
@@ -61,10 +74,7 @@ def plot_run(result: np.ndarray, title: str, path: str | Path, error_bound: floa
         ax.grid(alpha=0.3)
         if ax.lines:
             ax.legend(loc="upper right", fontsize=8, ncol=3)
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, plt, path)
 
 
 def plot_majorant(report, path: str | Path) -> Path:
@@ -86,7 +96,4 @@ def plot_majorant(report, path: str | Path) -> Path:
            title=f"{report.scenario}: majorant system, a = {report.a:g}")
     ax.grid(alpha=0.3)
     ax.legend()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, plt, path)

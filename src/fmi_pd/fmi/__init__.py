@@ -17,7 +17,15 @@ The ctypes bindings behind them (:mod:`~fmi_pd.fmi.binding` with :mod:`~fmi_pd.f
 measurement that keeps them instead of fmpy's classes.
 """
 
-from fmi_pd.fmi.archive import FMUArchive, extract_fmu, inspect_fmu
+from fmi_pd.fmi.archive import (
+    FMUArchive,
+    content_hash,
+    extract_fmu,
+    extracted,
+    extraction_root,
+    inspect_fmu,
+    set_extraction_root,
+)
 from fmi_pd.fmi.binding import FMUBinaryBase, FMUInstanceBase, ValuesBuffer
 from fmi_pd.fmi.description import (
     REAL_TYPES,
@@ -47,8 +55,11 @@ __all__ = [
     "REAL_TYPES",
     "TerminateRequested",
     "ValuesBuffer",
+    "content_hash",
     "describe_fmu",
     "extract_fmu",
+    "extracted",
+    "extraction_root",
     "handle_event",
     "initialize",
     "inspect_fmu",
@@ -58,5 +69,6 @@ __all__ = [
     "provides_directional_derivatives",
     "read_archive",
     "read_description",
+    "set_extraction_root",
     "state_names",
 ]

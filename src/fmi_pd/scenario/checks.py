@@ -16,7 +16,8 @@ from fmi_pd.scenario.format import Check, Scenario
 if TYPE_CHECKING:  # pragma: no cover
     from fmi_pd.scenario.runs import RunResult
 
-__all__ = ["CheckOutcome", "evaluate_checks", "settling_time", "signal_norm", "worst_case"]
+__all__ = ["CheckOutcome", "evaluate_checks", "failed_checks", "settling_time", "signal_norm",
+           "worst_case"]
 
 
 @dataclass(frozen=True)
@@ -128,6 +129,12 @@ def evaluate_checks(scenario: Scenario, result: np.ndarray, failed: bool,
     return tuple(outcomes)
 
 
+
+
+def failed_checks(scenario: Scenario, why: str) -> tuple[CheckOutcome, ...]:
+    """Every check of the scenario failed for the reason `why` (a run with no rows)."""
+    return tuple(CheckOutcome(c.name, c.kind, math.nan, math.nan, c.expect, False, math.nan,
+                              c.threshold, note=why) for c in scenario.checks)
 
 
 def worst_case(index: int, check: Check, runs: Sequence[RunResult]) -> tuple[CheckOutcome, RunResult]:

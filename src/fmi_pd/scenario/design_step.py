@@ -10,7 +10,7 @@ reference and from it ``rho1``, ``rho2``, ``a_breve``, the bounds ``rho1 / a`` a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -251,6 +251,7 @@ def design_scenario(scenario: Scenario | str, majorant: bool = True) -> DesignRe
                 bounds = tracking_bounds(curve)
             except InputError as exc:  # chi > 0 everywhere: a too small for this reference
                 message = f"{message}; no bound: {exc}"
+            curve = replace(curve, evaluate=None)  # it probes the plant: not for the report
         elif not feasible:
             message = (f"G = {g if g is not None else 'any g'} * {form.name} fails the positivity "
                        f"condition (eq. 2): margin {check.margin:.4g}; {synthesis.message}")

@@ -68,7 +68,8 @@ REFERENCE_KINDS = ("expression", "bessel", "spline", "constant")
 DESIGN_FORMS = ("identity", "diagonal", "jacobian_transpose", "jacobian_inverse", "constant",
                 "nominal_inverse", "pseudo_inverse")
 _TOP = {"scenario", "plant", "reference", "blocks", "connect", "design", "check", "paper"}
-_SCENARIO = {"title", "paper", "stop_time", "step", "integrator", "seed", "description"}
+_SCENARIO = {"title", "paper", "stop_time", "step", "integrator", "seed", "description",
+             "timeout"}
 _REFERENCE = {"kind", "r", "dr", "ddr", "times", "values", "omega_b", "degree", "value",
               "time_scale", "left_extension", "left_start"}
 _DESIGN = {"form", "weights", "G0", "g", "a", "region", "samples", "seed", "rho_max", "n_rho",
@@ -151,6 +152,7 @@ class Scenario:
     design: DesignSpec | None
     checks: tuple[Check, ...]
     paper_values: Mapping[str, float]
+    timeout: float = 600.0  # wall-clock limit of one run [s]
 
     @property
     def name(self) -> str:

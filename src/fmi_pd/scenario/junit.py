@@ -1,35 +1,65 @@
-"""JUnit XML for CI: one test case per scenario check, failing with the worst case."""
+"""JUnit XML for CI: one test case per point of the box and check.
+
+A point whose run failed (an FMU that crashed, hung or returned an error) stands as an
+``<error>`` beside the other points' verdicts; a check that does not hold is a ``<failure>``.
+An interrupted check is written all the same, marked ``incomplete`` in the suite's properties.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
 from lxml import etree
 
+from fmi_pd.files import atomic_write
 from fmi_pd.scenario.runs import RunResult
 
 __all__ = ["write_junit"]
 
 
-def write_junit(scenario: str, runs: Sequence[RunResult], path: str | Path) -> Path:
-    """Write `runs` (one scenario at several parameter points) as a JUnit test suite."""
+def _point(parameters: Mapping[str, float]) -> str:
+    return ", ".join(f"{k} = {v:.6g}" for k, v in parameters.items()) or "nominal"
+
+
+def write_junit(scenario: str, runs: Sequence[RunResult], path: str | Path,
+                incomplete: str | None = None) -> Path:
+    """Write `runs` (one scenario at several parameter points) as a JUnit test suite.
+
+    Parameters
+    ----------
+    scenario : str
+    runs : sequence of RunResult
+    path : path
+    incomplete : str, optional
+        Why the results are incomplete (an interruption), written as a suite property.
+    """
     suite = etree.Element("testsuite", name=f"fmi-pd {scenario}")
-    names = [c.name for c in runs[0].checks] if runs else []
-    failures = 0
-    for index, name in enumerate(names):
-        case = etree.SubElement(suite, "testcase", classname=f"fmi-pd.{scenario}", name=name)
-        failed = [r for r in runs if not r.checks[index].passed]
-        if failed:
-            failures += 1
-            lines = [f"{r.checks[index].describe()} with {r.parameters}" for r in failed]
-            failure = etree.SubElement(case, "failure", message=lines[0])
-            failure.text = "\n".join(lines)
-    errors = [r for r in runs if r.error]
-    for run in errors:
-        etree.SubElement(suite, "system-err").text = f"{run.parameters}: {run.error}"
-    suite.set("tests", str(len(names)))
+    if incomplete:
+        properties = etree.SubElement(suite, "properties")
+        etree.SubElement(properties, "property", name="incomplete", value=incomplete)
+    tests = failures = errors = 0
+    for run in runs:
+        point = _point(run.parameters)
+        for check in run.checks:
+            tests += 1
+            case = etree.SubElement(suite, "testcase", classname=f"fmi-pd.{scenario}",
+                                    name=f"{check.name} [{point}]")
+            if check.passed:
+                continue
+            if run.error:
+                errors += 1
+                element = etree.SubElement(case, "error", message=run.error.splitlines()[0])
+                element.text = f"{run.error}\n{check.describe()}"
+            else:
+                failures += 1
+                element = etree.SubElement(case, "failure", message=check.describe())
+                element.text = f"{check.describe()} at {point}"
+    suite.set("tests", str(tests))
     suite.set("failures", str(failures))
+    suite.set("errors", str(errors))
     path = Path(path)
-    path.write_bytes(etree.tostring(suite, pretty_print=True, xml_declaration=True, encoding="UTF-8"))
+    with atomic_write(path, "wb") as stream:
+        stream.write(etree.tostring(suite, pretty_print=True, xml_declaration=True,
+                                    encoding="UTF-8"))
     return path

@@ -4,27 +4,34 @@
 everything it needs from the scenario, so sweeps over the parameter box can run it in worker
 processes (:func:`run_box`, which sends the :class:`~fmi_pd.scenario.format.Scenario` itself).
 A plant that fails mid-run does not lose the rows computed so far: they are in
-:attr:`RunResult.result` with the error in :attr:`RunResult.error`.
+:attr:`RunResult.result` with the error in :attr:`RunResult.error`. :func:`run_points` (and
+:func:`run_box`) run each point in a child process (:mod:`fmi_pd.children`), so that an FMU
+that crashes or hangs ends only its own point's run, with a verdict and its completed rows.
 """
 
 from __future__ import annotations
 
 import os
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+import shutil
+import tempfile
+from dataclasses import dataclass, field, replace
 from itertools import product
 from pathlib import Path
-from typing import Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from fmi_pd.children import Exit, Interrupted, run_in_children
 from fmi_pd.design import GainForm
-from fmi_pd.scenario.checks import CheckOutcome, evaluate_checks
-from fmi_pd.scenario.factories import build_loop
+from fmi_pd.errors import InputError
+from fmi_pd.fmi import extraction_root, read_archive, set_extraction_root
+from fmi_pd.scenario.checks import CheckOutcome, evaluate_checks, failed_checks
+from fmi_pd.scenario.factories import build_loop, plant_fmu_path, scenario_fmu
 from fmi_pd.scenario.format import Scenario, load_scenario
-from fmi_pd.sim import SimulationError
+from fmi_pd.sim import FMUBlock, SimulationError, read_rows
 
-__all__ = ["RunResult", "run_scenario", "run_box", "box_points"]
+__all__ = ["RunResult", "RunsInterrupted", "run_scenario", "run_points", "run_box",
+           "box_points", "scenario_fmus", "DEFAULT_TIMEOUT"]
 
 
 @dataclass(frozen=True)
@@ -44,11 +51,27 @@ class RunResult:
 
 
 
+#: The wall-clock limit of one run when the scenario gives none (``[scenario] timeout``).
+DEFAULT_TIMEOUT = 600.0
+
+
+class RunsInterrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM stopped runs in progress; :attr:`results` holds every point's result
+    (the unfinished ones with the rows they completed and an ``interrupted`` error)."""
+
+    def __init__(self, results: list[RunResult]) -> None:
+        super().__init__("interrupted")
+        self.results = results
+
+
 def run_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, float] | None = None,
                  bounds: Mapping[str, float] | None = None,
                  unbounded: str = "the scenario was not designed",
-                 gain: GainForm | None = None) -> RunResult:
+                 gain: GainForm | None = None, record_to: str | None = None) -> RunResult:
     """Simulate a scenario with some plant parameters overridden, and check the result.
+
+    This runs in the calling process; :func:`run_points` runs each point in a child process
+    of its own (what the commands do with FMUs that may crash or hang).
 
     Parameters
     ----------
@@ -64,6 +87,8 @@ def run_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, float]
         Why the bounds are missing, for those checks' verdicts.
     gain : GainForm, optional
         The designed gain of the PD law (see :func:`~fmi_pd.scenario.factories.build_loop`).
+    record_to : path, optional
+        Keep the rows in this file as they come (:func:`~fmi_pd.sim.results.read_rows`).
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -72,12 +97,124 @@ def run_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, float]
     loop = build_loop(scenario, gain)
     error = None
     try:
-        result = loop.run(scenario.stop_time)
+        result = loop.run(scenario.stop_time, record_to)
     except SimulationError as exc:
-        result, error = exc.result, str(exc)
+        result, error = exc.result, _blame_non_finite(loop, exc)
+    finally:
+        loop.close()
     checks = evaluate_checks(scenario, result, error is not None, bounds or {}, unbounded)
     return RunResult(scenario=scenario.name, parameters=dict(scenario.plant.parameters),
                      result=result, checks=checks, error=error, bounds=dict(bounds or {}))
+
+
+def _blame_non_finite(loop: Any, error: SimulationError) -> str:
+    """The error's text, or, when an FMU output became NaN or infinite before the failure,
+    that output named (the failure is then only its consequence downstream)."""
+    result = error.result
+    fmu_columns = [f"{name}.{port}" for name, block in loop.blocks.items()
+                   if isinstance(block, FMUBlock) for port in block.variable_outputs]
+    first = None
+    for column in fmu_columns:
+        bad = np.flatnonzero(~np.isfinite(result[column]))
+        if len(bad) and (first is None or bad[0] < first[0]):
+            first = (int(bad[0]), column)
+    if first is None:
+        return str(error)
+    row, column = first
+    block, variable = column.split(".", 1)
+    value = result[column][row]
+    return (f"run stopped at t = {error.time:.17g}: FMU '{block}' output '{variable}' became "
+            f"{value} at t = {result['time'][row]:.17g} (then: {error})")
+
+
+def scenario_fmus(scenario: Scenario) -> list[Path]:
+    """Every FMU the scenario names (the plant and the FMU blocks), each through the archive
+    checks (:func:`~fmi_pd.fmi.read_archive`): a refused one raises here, before any run."""
+    paths = [plant_fmu_path(scenario)]
+    for name, table in scenario.blocks.items():
+        if table.get("type") == "FMU":
+            fmu = table.get("fmu")
+            if not isinstance(fmu, str):
+                raise InputError(f"{scenario.path} [blocks.{name}] fmu: must name an FMU file "
+                                 f"or a built-in plant")
+            paths.append(scenario_fmu(scenario, fmu, f"[blocks.{name}] fmu"))
+    for path in paths:
+        read_archive(path)
+    return paths
+
+
+def _in_child(scenario: Scenario, overrides: Mapping[str, float], bounds: Mapping[str, float],
+              unbounded: str, gain: GainForm | None, rows: str, extractions: str) -> RunResult:
+    """One point, in a child process: the rows go to the file `rows`, the verdicts back."""
+    set_extraction_root(extractions)
+    run = run_scenario(scenario, overrides, bounds, unbounded, gain, record_to=rows)
+    return replace(run, result=run.result[:0])  # the parent reads the rows from the file
+
+
+def _from_exit(scenario: Scenario, overrides: Mapping[str, float], bounds: Mapping[str, float],
+               unbounded: str, rows: Path, ended: Exit) -> RunResult:
+    """The result of one point from how its child ended and the rows it completed."""
+    result, active = read_rows(rows) if rows.exists() else (np.zeros(0, [("time", float)]), None)
+    if ended.ok:
+        return replace(ended.value, result=result)
+    scenario = scenario.with_parameters(overrides) if overrides else scenario
+    last = f"t = {result['time'][-1]:.6g}" if len(result) else "the start"
+    where = f" in block '{active}'" if active else ""
+    error = {"died": f"the run's process died ({ended.status}){where}; last completed "
+                     f"time {last}",
+             "timed out": f"timed out {ended.status} (wall clock); last completed time {last}",
+             "interrupted": f"interrupted; last completed time {last}",
+             "raised": str(ended.value)}[ended.kind]
+    if len(result) and "time" in result.dtype.names and len(result.dtype.names) > 1:
+        checks = evaluate_checks(scenario, result, True, bounds, unbounded)
+    else:
+        checks = failed_checks(scenario, error)
+    return RunResult(scenario=scenario.name, parameters=dict(scenario.plant.parameters),
+                     result=result, checks=checks, error=error, bounds=dict(bounds))
+
+
+def run_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
+               bounds: Mapping[str, float] | None = None, *, workers: int = 1,
+               timeout: float | None = None,
+               progress: Callable[[int, int], None] | None = None,
+               unbounded: str = "the scenario was not designed",
+               gain: GainForm | None = None) -> list[RunResult]:
+    """Run the scenario at each of `points` (parameter overrides), each in a child process.
+
+    A point whose FMU crashes, calls ``_exit``, hangs past `timeout` or raises gets its own
+    verdict (an error naming the block, the signal or exit status and the last completed
+    time) with the rows it completed; the other points keep theirs.
+
+    Raises
+    ------
+    RunsInterrupted
+        On SIGINT or SIGTERM (every child ended), with every point's result so far.
+    """
+    scenario_fmus(scenario)  # refuse a bad FMU once, here, before any child
+    bounds = dict(bounds or {})
+    timeout = scenario.timeout if timeout is None else timeout
+    folder = Path(tempfile.mkdtemp(prefix="fmi-pd-runs-"))
+    try:
+        files = [folder / f"{i}.rows" for i in range(len(points))]
+        jobs = [(scenario, dict(p), bounds, unbounded, gain, str(f), str(extraction_root()))
+                for p, f in zip(points, files)]
+        finished = [0]
+
+        def done(index: int, ended: Exit) -> None:
+            finished[0] += 1
+            if progress:
+                progress(finished[0], len(jobs))
+
+        try:
+            exits = run_in_children(_in_child, jobs, workers=workers, timeout=timeout,
+                                    done=done)
+        except Interrupted as stop:
+            raise RunsInterrupted([_from_exit(scenario, p, bounds, unbounded, f, e)
+                                   for p, f, e in zip(points, files, stop.exits)]) from None
+        return [_from_exit(scenario, p, bounds, unbounded, f, e)
+                for p, f, e in zip(points, files, exits)]
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def box_points(scenario: Scenario, samples: int = 0, seed: int = 0) -> list[dict[str, float]]:
@@ -95,30 +232,14 @@ def box_points(scenario: Scenario, samples: int = 0, seed: int = 0) -> list[dict
     return points
 
 
-def _run_worker(args: tuple) -> RunResult:
-    return run_scenario(*args)
-
-
 def run_box(scenario: Scenario, bounds: Mapping[str, float] | None = None, samples: int = 0,
             seed: int = 0, workers: int | None = None,
             progress: Callable[[int, int], None] | None = None,
             unbounded: str = "the scenario was not designed",
-            gain: GainForm | None = None) -> list[RunResult]:
-    """Run at every point of :func:`box_points`, in worker processes (``workers=1``: in this
-    process); the scenario itself (not its file) goes to the workers."""
-    jobs = [(scenario, p, dict(bounds or {}), unbounded, gain)
-            for p in box_points(scenario, samples, seed)]
-    workers = workers if workers is not None else min(len(jobs), os.cpu_count() or 1)
-    results: list[RunResult] = []
-    if workers <= 1 or len(jobs) == 1:
-        for i, job in enumerate(jobs):
-            results.append(_run_worker(job))
-            if progress:
-                progress(i + 1, len(jobs))
-        return results
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        for i, outcome in enumerate(pool.map(_run_worker, jobs)):
-            results.append(outcome)
-            if progress:
-                progress(i + 1, len(jobs))
-    return results
+            gain: GainForm | None = None, timeout: float | None = None) -> list[RunResult]:
+    """Run at every point of :func:`box_points` (:func:`run_points`: each in a child process,
+    `workers` at a time, one per core by default)."""
+    points = box_points(scenario, samples, seed)
+    workers = workers if workers is not None else min(len(points), os.cpu_count() or 1)
+    return run_points(scenario, points, bounds, workers=workers, timeout=timeout,
+                      progress=progress, unbounded=unbounded, gain=gain)

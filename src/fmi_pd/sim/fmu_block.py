@@ -255,6 +255,9 @@ class FMURunner(Runner):
             self.me and states is None)
         self.inputs_change_at_stages = False
         self.step = (k or 1) * run.h
+        # Which block is in the FMU's code right now, for a reader of the run's file when
+        # this process dies in it (one store per call).
+        self.active, self.index = run.active, run.block_index[name]
         self.jacobian: tuple[Any, ...] | None = None
         if block.jacobian is not None:
             of, wrt = block.jacobian
@@ -288,6 +291,7 @@ class FMURunner(Runner):
     def begin_step(self, n: int, t: float) -> None:
         """ME: time and states at t_n; after an accepted step, completedIntegratorStep."""
         instance = self.instance
+        self.active.value = self.index
         try:
             instance.set_time(t)
             if self.states is not None:
@@ -303,6 +307,7 @@ class FMURunner(Runner):
 
     def begin_stage(self, t: float) -> None:
         """ME: time and states of an integrator stage."""
+        self.active.value = self.index
         try:
             self.instance.set_time(t)
             if self.states is not None:
@@ -314,6 +319,7 @@ class FMURunner(Runner):
         """Outputs into the signal vector (after the inputs, if some feed through)."""
         if self.k is not None and n % self.k:
             return
+        self.active.value = self.index
         try:
             if self.feeds_through:
                 self._set_inputs()
@@ -324,6 +330,7 @@ class FMURunner(Runner):
             raise self.failed(exc) from exc
 
     def _evaluate_plain(self, n: int, t: float) -> None:
+        self.active.value = self.index
         try:
             self.get_outputs()
         except Exception as exc:
@@ -342,6 +349,7 @@ class FMURunner(Runner):
 
     def _set_inputs_every_step(self, n: int) -> None:
         # the body of _set_inputs, inline: this is called at every step
+        self.active.value = self.index
         values, current, changed = self.run.values, self.inputs.values, False
         for j, slot in self.pairs:
             value = values[slot]
@@ -356,6 +364,7 @@ class FMURunner(Runner):
 
     def derivatives(self, t: float, row: int) -> None:
         """ME: the inputs (at t_n, or at a stage when stage blocks feed them), derivatives."""
+        self.active.value = self.index
         try:
             if row == 0 or self.inputs_change_at_stages:
                 self._set_inputs()
@@ -374,6 +383,7 @@ class FMURunner(Runner):
             self._advance_every_step(n, t)
 
     def _advance_every_step(self, n: int, t: float) -> None:
+        self.active.value = self.index
         try:
             self.instance.do_step(t, self.step)
         except Exception as exc:

@@ -229,9 +229,16 @@ class Loop:
                            for port in block.output_names]
 
     # -- running ------------------------------------------------------------------------
-    def run(self, stop_time: float) -> np.ndarray:
+    def run(self, stop_time: float, record_to: str | None = None) -> np.ndarray:
         """Simulate from ``start_time`` to `stop_time` (a multiple of the step away; equal to
         ``start_time``: just the outputs at ``t0``).
+
+        Parameters
+        ----------
+        stop_time : float
+        record_to : path, optional
+            Also keep the rows in this file as they come (read with
+            :func:`~fmi_pd.sim.results.read_rows`, even if this process dies).
 
         Returns
         -------
@@ -247,7 +254,7 @@ class Loop:
         """
         n_steps = steps(float(stop_time) - self.start_time, self.step, "stop_time - start_time",
                         minimum=0)
-        run = Stepper(self, n_steps)
+        run = Stepper(self, n_steps, record_to)
         try:
             return run.simulate()
         finally:

@@ -8,18 +8,29 @@ work on it, and the CSV written here reads back with ``fmpy.util.read_csv``.
 
 When a run fails (an FMU returns ``fmi2Error`` because a state became NaN, say), the master
 raises :class:`SimulationError` with the rows computed so far in :attr:`SimulationError.result`.
+A run in another process records into a file (:class:`Recorder` with a path) that survives the
+process: :func:`read_rows` gets the completed rows back, whatever became of it.
 """
 
 from __future__ import annotations
 
+import ctypes
+import json
+import mmap
+import struct
 from os import PathLike
 from typing import Sequence
 
 import numpy as np
 
 from fmi_pd.errors import FmiPdError
+from fmi_pd.files import atomic_write
 
-__all__ = ["Recorder", "SimulationError", "result_dtype", "write_csv", "read_csv"]
+__all__ = ["Recorder", "SimulationError", "result_dtype", "read_rows", "write_csv", "read_csv"]
+
+# The header of a file of rows: magic, rows written, active block, length of the JSON names.
+_HEADER = struct.Struct("<qqqq")
+_MAGIC = 0x4650445253575221  # "!RWSRDPF"
 
 
 def result_dtype(names: Sequence[str]) -> np.dtype:
@@ -32,32 +43,112 @@ def result_dtype(names: Sequence[str]) -> np.dtype:
 
 
 class Recorder:
-    """A preallocated ``(rows, columns)`` float buffer that the master fills row by row.
+    """The rows of a run, stored in chunks as they come: in memory, or in a file that another
+    process reads while the run goes on or after it died (the rows completed so far).
+
+    Nothing is allocated for the whole run up front: a chunk of :attr:`chunk_rows` rows is
+    made when the first of its rows comes.
 
     Parameters
     ----------
     names : sequence of str
         Column names, ``"time"`` first.
     n_rows : int
-        Rows to hold (the grid points of a run).
+        Rows the run will have (the grid points), for the size of the chunks.
+    path : path-like, optional
+        Store the rows in this file (made or emptied), readable with :func:`read_rows`.
+    blocks : sequence of str
+        The names of the loop's blocks (written to the file, so that a reader can name the
+        block :attr:`active` points at).
 
     Attributes
     ----------
-    data : numpy.ndarray
-        ``(n_rows, len(names))``; row ``n`` holds the signals at ``t_n``.
-    n : int
-        Rows written so far (the master advances it).
+    counter : ctypes.c_int64
+        Rows written so far (the stepper advances it after each row).
+    active : ctypes.c_int64
+        Index into `blocks` of the FMU block being called (set by the FMU runners), -1 if none.
     """
 
-    def __init__(self, names: Sequence[str], n_rows: int) -> None:
+    #: Rows per chunk (at most).
+    CHUNK_ROWS = 8192
+
+    def __init__(self, names: Sequence[str], n_rows: int, path: str | PathLike | None = None,
+                 blocks: Sequence[str] = ()) -> None:
         self.names = tuple(names)
         self.dtype = result_dtype(self.names)
-        self.data = np.full((n_rows, len(self.names)), np.nan)
-        self.n = 0
+        self.n_columns = len(self.names)
+        self.chunk_rows = max(1, min(self.CHUNK_ROWS, int(n_rows)))
+        self._chunks: list[np.ndarray] = []
+        self._file = None
+        if path is None:
+            self.counter, self.active = ctypes.c_int64(0), ctypes.c_int64(-1)
+            return
+        header = json.dumps({"columns": list(self.names), "blocks": list(blocks)}).encode()
+        self._offset = _HEADER.size + ((len(header) + 7) // 8) * 8
+        self._file = open(path, "w+b")
+        self._file.write(_HEADER.pack(_MAGIC, 0, -1, len(header)) + header)
+        self._file.truncate(self._offset)
+        self._file.flush()
+        self._map = mmap.mmap(self._file.fileno(), _HEADER.size)
+        self.counter = ctypes.c_int64.from_buffer(self._map, 8)
+        self.active = ctypes.c_int64.from_buffer(self._map, 16)
+
+    @property
+    def n(self) -> int:
+        """Rows written so far."""
+        return self.counter.value
+
+    def chunk(self, index: int) -> np.ndarray:
+        """Chunk `index` (rows ``index * chunk_rows`` on), made on first use."""
+        while len(self._chunks) <= index:
+            shape = (self.chunk_rows, self.n_columns)
+            if self._file is None:
+                self._chunks.append(np.full(shape, np.nan))
+            else:
+                offset = self._offset + len(self._chunks) * self.chunk_rows * self.n_columns * 8
+                self._file.truncate(offset + self.chunk_rows * self.n_columns * 8)
+                self._chunks.append(np.memmap(self._file, np.float64, "r+", offset, shape))
+        return self._chunks[index]
 
     def result(self) -> np.ndarray:
-        """The first :attr:`n` rows as a structured array (a copy)."""
-        return np.ascontiguousarray(self.data[: self.n]).view(self.dtype).reshape(self.n).copy()
+        """The :attr:`n` rows written so far as a structured array (a copy)."""
+        n = self.n
+        rows = np.concatenate(self._chunks)[:n] if self._chunks else \
+            np.empty((0, self.n_columns))
+        return np.ascontiguousarray(rows).view(self.dtype).reshape(n).copy()
+
+    def close(self) -> None:
+        """Release the file (the rows stay in it; the maps go with the last reference)."""
+        if self._file is not None:
+            self._chunks.clear()
+            self._file.close()
+            self._file = None
+
+
+def read_rows(path: str | PathLike) -> tuple[np.ndarray, str | None]:
+    """The completed rows a :class:`Recorder` wrote to `path` (even if its process died),
+    and the block it was calling last (None if none).
+
+    Returns
+    -------
+    (numpy.ndarray, str or None)
+        The structured result, and the name of the active block.
+    """
+    with open(path, "rb") as stream:
+        raw = stream.read(_HEADER.size)
+        magic, n, active, length = _HEADER.unpack(raw)
+        if magic != _MAGIC:
+            raise ValueError(f"{path}: not a file of run results")
+        header = json.loads(stream.read(length))
+        offset = _HEADER.size + ((length + 7) // 8) * 8
+        columns = len(header["columns"])
+        stream.seek(offset)
+        data = np.frombuffer(stream.read(n * columns * 8), dtype=np.float64)
+    dtype = result_dtype(header["columns"])
+    rows = data[: (len(data) // columns) * columns] if columns else data
+    result = np.ascontiguousarray(rows).view(dtype).reshape(len(rows) // max(columns, 1)).copy()
+    blocks = header["blocks"]
+    return result, (blocks[active] if 0 <= active < len(blocks) else None)
 
 
 class SimulationError(FmiPdError):
@@ -92,7 +183,7 @@ def write_csv(result: np.ndarray, path: str | PathLike) -> None:
             raise ValueError(f"write_csv: column name {name!r} contains , \" or a newline")
     table = np.column_stack([result[name] for name in names]) if len(result) else \
         np.empty((0, len(names)))
-    with open(path, "w", newline="\n") as stream:
+    with atomic_write(path, "w", newline="\n") as stream:
         stream.write(",".join(f'"{name}"' for name in names) + "\n")
         np.savetxt(stream, table, fmt="%.17g", delimiter=",")
 

@@ -42,7 +42,7 @@ class Stepper:
     integrated blocks are one vector :attr:`state`; :attr:`slopes` holds the RK4 stages.
     """
 
-    def __init__(self, loop: Loop, n_steps: int) -> None:
+    def __init__(self, loop: Loop, n_steps: int, record_to: str | None = None) -> None:
         self.loop, self.n_steps = loop, n_steps
         self.t0, self.h = loop.start_time, loop.step
         unconnected = loop.unconnected_inputs()
@@ -59,7 +59,9 @@ class Stepper:
         names = loop.signal_names()
         self.values = (ctypes.c_double * len(names))()
         self.vector = np.ctypeslib.as_array(self.values)
-        self.recorder = Recorder(names, n_steps + 1)
+        self.recorder = Recorder(names, n_steps + 1, record_to, list(loop.blocks))
+        self.active = self.recorder.active  # FMU runners set it to their block's index
+        self.block_index = {name: i for i, name in enumerate(loop.blocks)}
 
         # The continuous states of every block that has some, in block order. ctypes arrays:
         # ME FMUs read and write them through pointers, Python blocks through slices (lists
@@ -122,7 +124,9 @@ class Stepper:
     def simulate(self) -> np.ndarray:
         """Run phases 1-6 of :mod:`fmi_pd.sim.loop` for n = 0 .. N-1, then 1-3 at t_N."""
         t0, h, n_steps = self.t0, self.h, self.n_steps
-        values, vector, data = self.values, self.vector, self.recorder.data
+        values, vector, recorder = self.values, self.vector, self.recorder
+        count, chunk_rows = recorder.counter, recorder.chunk_rows
+        data, base = recorder.chunk(0), 0
         begin = [r.begin_step for r in self.me]
         evaluate = [r.evaluate for r in self.order]
         update = [r.update for r in self.updating]
@@ -131,7 +135,7 @@ class Stepper:
         advance = [r.advance for r in self.cs]
         integrate = (self._rk4 if self.loop.integrator == "rk4" else self._euler) \
             if self.integrated else None
-        n, t, recorded = 0, t0, 0
+        n, t = 0, t0
         try:
             for runner in self.me:
                 runner.read_initial_state()
@@ -142,8 +146,12 @@ class Stepper:
                     f(n, t)
                 for f in evaluate:      # 2. outputs at t_n, in evaluation order
                     f(n, t)
-                data[n] = vector        # 3. record
-                recorded = n + 1
+                row = n - base          # 3. record (a new chunk when one is full)
+                if row == chunk_rows:
+                    base, row = n, 0
+                    data = recorder.chunk(n // chunk_rows)
+                data[row] = vector
+                count.value = n + 1
                 if n == n_steps:
                     break
                 for f in update:        # 4. discrete updates at sample hits
@@ -157,12 +165,10 @@ class Stepper:
                 for f in advance:       # 6. doStep(t_n, T)
                     f(n, t)
         except Exception as exc:
-            self.recorder.n = recorded
             where, cause = (exc.block, exc.cause) if isinstance(exc, BlockError) else \
                 ("master", exc)
             raise SimulationError(f"run stopped at t = {t:.17g} in block '{where}': {cause}",
                                   self.recorder.result(), t, where) from cause
-        self.recorder.n = recorded
         return self.recorder.result()
 
     def _stage(self, t: float, row: int) -> None:
@@ -192,6 +198,7 @@ class Stepper:
         x[:size] = [a + h * b for a, b in zip(x[:size], k1)]
 
     def free(self) -> None:
-        """Free what the runners allocated (FMU instances)."""
+        """Free what the runners allocated (FMU instances) and the recorder's file."""
         for runner in self.runners.values():
             runner.free()
+        self.recorder.close()
