@@ -16,13 +16,24 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+_GENERATED = shutil.ignore_patterns(".git", ".venv", "*.egg-info", "__pycache__", ".pytest_cache")
+
+
+def _ignored(folder: str, names: list[str]) -> set[str]:
+    """What not to copy: generated files anywhere, and the checkout's own output folders (only
+    at its top: ``src/fmi_pd/build`` is the build package, not build output)."""
+    skipped = set(_GENERATED(folder, names))
+    if Path(folder) == ROOT:
+        skipped |= {"fmus", "build", "results"} & set(names)
+    return skipped
+
+
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
     # build from a copy: setuptools writes build/ and *.egg-info into the tree it builds
     tree = tmp_path_factory.mktemp("tree") / "fmi-pd"
-    shutil.copytree(ROOT, tree, ignore=shutil.ignore_patterns(
-        ".git", ".venv", "fmus", "build", "results", "*.egg-info", "__pycache__", ".pytest_cache"))
+    shutil.copytree(ROOT, tree, ignore=_ignored)
     run = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
                           "-q", "-w", str(out), str(tree)], capture_output=True, text=True)
     if run.returncode != 0:

@@ -71,9 +71,7 @@ kind = "expression"
 r = ["0.5*sin(t)"]
 
 [blocks.pd]
-type = "PDLaw"
-a = {a}
-G = {G}
+type = "PDLaw"  # a and G = g I come from [design]
 
 [connect]
 "pd.r" = "ref.r"
@@ -85,6 +83,7 @@ G = {G}
 [design]
 form = "identity"
 a = {a}
+g = {G}
 
 [[check]]
 name = "tracking error"
