@@ -9,8 +9,6 @@ import pytest
 
 from fmi_pd.build import build_fmu, builtin_models
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:

@@ -8,12 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from conftest import SHARED
 from fmi_pd.cli import main
 from fmi_pd.errors import InputError
 from fmi_pd.fmi.archive import extract_fmu, inspect_fmu
-
-THIRD_PARTY = SHARED / "third_party_fmus"
+from helpers.paths import THIRD_PARTY
 
 
 def _rezip(source: Path, target: Path, drop: str = "", extra: dict[str, bytes] | None = None,

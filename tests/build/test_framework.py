@@ -10,7 +10,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Error
 
-from fmi_harness import open_fmu
+from helpers.fmi_harness import open_fmu
 
 
 def _status(exc: FMICallException) -> int:

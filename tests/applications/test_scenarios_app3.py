@@ -32,19 +32,18 @@ from __future__ import annotations
 import functools
 import itertools
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-import robot_reference as rr
 from fmi_pd.design import majorant_curve, tracking_bounds
 from fmi_pd.plant.fmu_plant import fmu_plant
 from fmi_pd.scenario.factories import build_loop, make_reference, plant_fmu_path
 from fmi_pd.scenario.runs import RunResult, run_box, run_scenario
 from fmi_pd.scenario.format import Scenario, load_scenario
+from helpers import robot_reference as rr
+from helpers.paths import SCENARIOS
 
-SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 NAMES = ("app3_a1", "app3_a2", "app3_a3", "app3_a3_a5", "app3_a3_noise", "app3_a4", "app3_a5",
          "app3_a6", "app3_b1", "app3_b2")
 JOINT = ("app3_a1", "app3_a2", "app3_a3", "app3_a3_a5", "app3_a3_noise")

@@ -1,6 +1,6 @@
 """Application 3 (the 3-link robot): gains of eqs. 62-65 and the majorant of law 68.
 
-The robot comes from ``tests/robot_reference.py`` (independent reference dynamics). For fast
+The robot comes from ``tests/helpers/robot_reference.py`` (independent reference dynamics). For fast
 batched evaluation, :class:`Eq60Robot` identifies from it the coefficient matrices of eq. 60,
 ``M = sum_i phi_i(beta) (M_i0 + M_i1 p1 + M_i2 p2)`` with ``phi = (1, cos b2, cos b3,
 cos(b2 + b3))``, and the gravity torques ``ug = sum_k (g_k0 + g_k1 p1 + g_k2 p2) cos(theta_k)``
@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-import robot_reference as rr
+from helpers import robot_reference as rr
 from fmi_pd.design import (
     PositivityError,
     bessel_reference,

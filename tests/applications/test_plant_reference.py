@@ -14,8 +14,8 @@ import pytest
 from fmpy import simulate_fmu
 from scipy.integrate import solve_ivp
 
-from fmi_harness import open_fmu
-from robot_reference import DEFAULT_PARAMS, jacobian, pose, robot_rhs
+from helpers.fmi_harness import open_fmu
+from helpers.robot_reference import DEFAULT_PARAMS, jacobian, pose, robot_rhs
 
 RTOL, ATOL = 1e-11, 1e-12
 

@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from conftest import SHARED
 from fmi_pd.design.boxes import parameter_box
 from fmi_pd.plant.fmu_plant import fmu_plant
 from fmi_pd.errors import InputError
 from fmi_pd.plant.mapping import mapping_from_table
-from robot_reference import (
+from helpers.paths import THIRD_PARTY
+from helpers.robot_reference import (
     DEFAULT_PARAMS,
     coriolis_torques,
     gravity_torques,
@@ -20,9 +20,6 @@ from robot_reference import (
     jacobian,
     pose,
 )
-
-THIRD_PARTY = SHARED / "third_party_fmus"
-
 
 def test_agv_probe_is_exact(plant_fmus):
     mapping = mapping_from_table({"fmu": "AGV", "u": ["u"], "d": ["d"], "y": ["y"], "dy": ["dy"],

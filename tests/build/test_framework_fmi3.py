@@ -27,7 +27,7 @@ from fmpy.fmi3 import (
 )
 
 from fmi_pd.build import build_fmu
-from fmi_harness import open_fmu
+from helpers.fmi_harness import open_fmu
 
 MODELS = ["AGV", "ScalarTV"]
 

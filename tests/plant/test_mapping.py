@@ -8,18 +8,15 @@ import sys
 import pytest
 from fmpy import read_model_description
 
-from conftest import SHARED
 from fmi_pd.cli import main
 from fmi_pd.errors import InputError
 from fmi_pd.plant.mapping import check_mapping, mapping_from_table, propose_mapping
+from helpers.paths import THIRD_PARTY
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
-
-THIRD_PARTY = SHARED / "third_party_fmus"
-
 
 @pytest.mark.parametrize("model, u, d, y, dy", [
     ("Planar3Robot", ["u1", "u2", "u3"], ["Fe1", "Fe2", "Fe3"], ["beta1", "beta2", "beta3"],

@@ -16,13 +16,12 @@ from fmi_pd.build import build_fmu
 from fmi_pd.scenario.reproduce import shipped_scenarios
 from fmi_pd.scenario.runs import run_box, run_scenario
 from fmi_pd.scenario.format import load_scenario
+from helpers.paths import SCENARIOS
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
-
-SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
 AGV = """
 [scenario]

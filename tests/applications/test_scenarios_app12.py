@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,8 +20,8 @@ from fmi_pd.scenario.checks import settling_time
 from fmi_pd.scenario.factories import make_reference
 from fmi_pd.scenario.runs import run_scenario
 from fmi_pd.scenario.format import load_scenario
+from helpers.paths import SCENARIOS
 
-SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
 # The expected value of Application 1 (the "true root" of eq. 54).
 ROOT = np.array([0.606871998469, 5.931278656229])

@@ -1,7 +1,7 @@
 """Third-party plant FMUs: Dymola FMUs in a three-FMU loop, and pythonfmu-built plants.
 
 The Dymola FMUs are read from shared/third_party_fmus beside the clone (skipped where it is
-absent); the pythonfmu plants are built at test time from tests/pythonfmu_plants/.
+absent); the pythonfmu plants are built at test time from tests/data/pythonfmu_plants/.
 """
 
 from __future__ import annotations
@@ -13,12 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from conftest import SHARED
 from fmi_pd.cli import main
 from fmi_pd.scenario.design_step import design_scenario
+from helpers.paths import PYTHONFMU_PLANTS, TEST_SCENARIOS, THIRD_PARTY
 
-HERE = Path(__file__).resolve().parent
-THIRD_PARTY = SHARED / "third_party_fmus"
 needs_shared = pytest.mark.skipif(not THIRD_PARTY.is_dir(),
                                   reason="shared/third_party_fmus is not beside the clone")
 
@@ -26,7 +24,7 @@ needs_shared = pytest.mark.skipif(not THIRD_PARTY.is_dir(),
 @needs_shared
 def test_dymola_edrive_loop_designs_simulates_and_checks(capsys):
     """emachine (actuator) -> edrive (plant) <- stimuli (load): PD on phiA through U."""
-    scenario = HERE / "scenarios" / "edrive_pd.toml"
+    scenario = TEST_SCENARIOS / "edrive_pd.toml"
     assert main(["check", str(scenario), "--workers", "2"]) == 0
     out = capsys.readouterr().out
     assert "2 runs" in out and out.count("PASS") == 2
@@ -34,7 +32,7 @@ def test_dymola_edrive_loop_designs_simulates_and_checks(capsys):
 
 @needs_shared
 def test_dymola_edrive_design_finds_the_sign_and_the_smallest_gain():
-    report = design_scenario(HERE / "scenarios" / "edrive_pd.toml")
+    report = design_scenario(TEST_SCENARIOS / "edrive_pd.toml")
     # F = 1/J > 0 (probed): lambda = 2 g / J >= 2 for J in [0.0015, 0.0025] -> g >= 0.0025
     assert report.g_min == pytest.approx(0.0025, rel=1e-6)
     assert report.feasible and report.worst_point["p"]["inertia.J"] == 0.0025
@@ -45,7 +43,7 @@ def _build(script: str, tmp_path: Path) -> Path:
     pythonfmu = shutil.which("pythonfmu") or str(Path(sys.executable).parent / "pythonfmu")
     if not Path(pythonfmu).exists():
         pytest.skip("pythonfmu is not installed (pip install '.[test]')")
-    run = subprocess.run([pythonfmu, "build", "-f", str(HERE / "pythonfmu_plants" / script),
+    run = subprocess.run([pythonfmu, "build", "-f", str(PYTHONFMU_PLANTS / script),
                           "-d", str(tmp_path)], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     (fmu,) = tmp_path.glob("*.fmu")

@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,8 +30,8 @@ from fmi_pd.scenario.expressions import parse_expression
 from fmi_pd.scenario.factories import build_loop
 from fmi_pd.scenario.runs import RunResult, run_scenario
 from fmi_pd.scenario.format import Scenario, load_scenario
+from helpers.paths import SCENARIOS
 
-SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
 
 def scenario(name: str) -> Scenario:

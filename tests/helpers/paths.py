@@ -1,0 +1,26 @@
+"""Where the tests find their files: the checkout, its shipped scenarios, the test data, and the
+third-party FMUs beside the clone."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["TESTS", "ROOT", "SCENARIOS", "DATA", "TEST_SCENARIOS", "PYTHONFMU_PLANTS", "SHARED",
+           "THIRD_PARTY"]
+
+#: The ``tests/`` folder and the checkout it belongs to.
+TESTS = Path(__file__).resolve().parents[1]
+ROOT = TESTS.parent
+
+#: The scenarios that ship with the package (``scenarios/*.toml``).
+SCENARIOS = ROOT / "scenarios"
+
+#: Test data: scenarios of the tests only, and the pythonfmu plant scripts.
+DATA = TESTS / "data"
+TEST_SCENARIOS = DATA / "scenarios"
+PYTHONFMU_PLANTS = DATA / "pythonfmu_plants"
+
+#: ``shared/`` beside the clone; ``third_party_fmus`` there holds FMUs exported by Dymola
+#: (tests that need them are skipped where it is absent).
+SHARED = ROOT.parent / "shared"
+THIRD_PARTY = SHARED / "third_party_fmus"
