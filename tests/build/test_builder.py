@@ -1,47 +1,112 @@
-"""Building the plant FMUs: standard conformance, other importers, caching, bad input."""
+"""Building the plant FMUs (FMI 2.0 and 3.0): conformance, layout, other importers, the FMI 3.0
+build against the FMI 2.0 build, caching, bad input.
+
+Tests over ``(fmi_version, model)`` run for every plant built as FMI 2.0 and for the plants
+of ``FMI3_MODELS`` built as FMI 3.0 (ids ``fmi2-AGV``, ``fmi3-AGV``, ...).
+"""
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
 
+import fmpy
+import numpy as np
 import pytest
-from fmpy import read_model_description, simulate_fmu
+from fmpy import platform_tuple, read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
+from lxml import etree
 
+from fmi_pd.build import (
+    build_fmu,
+    builtin_models,
+    is_up_to_date,
+    load_declaration,
+    model_source_dir,
+)
+from fmi_pd.build.builder import fmu_guid, source_guid
 from fmi_pd.cli import main
 from fmi_pd.errors import CompilerNotFoundError, InputError
-from fmi_pd.build import build_fmu, builtin_models, load_declaration, model_source_dir
+from helpers.versions import FMI3_MODELS, version_models
 
 PLANTS = ["AGV", "AGVDCMotor", "BJTBias", "Planar3Kinematics", "Planar3Robot", "ScalarTV"]
+BUILDS = version_models(PLANTS, FMI3_MODELS)
 
 
 def test_every_paper_plant_is_built_in():
     assert builtin_models() == PLANTS
 
 
-@pytest.mark.parametrize("model", PLANTS)
-def test_fmu_passes_fmpy_validation(plant_fmus, model):
-    assert validate_fmu(str(plant_fmus[model])) == []
+@pytest.mark.parametrize("fmi_version, model", BUILDS)
+def test_fmu_passes_fmpy_validation(plant_fmus_by_version, fmi_version, model):
+    assert validate_fmu(str(plant_fmus_by_version[fmi_version][model])) == []
 
 
-@pytest.mark.parametrize("model", PLANTS)
-def test_fmu_holds_binary_sources_and_both_interfaces(plant_fmus, model):
-    with zipfile.ZipFile(plant_fmus[model]) as archive:
+#: Per FMI version: the binary's platform folder, the framework's own sources, the other
+#: version's sources (which must be absent), and the attributes of the two interfaces.
+LAYOUTS = {
+    "2.0": {
+        "platform": "linux64",
+        "sources": ("framework_fmi2.c", "fmi2Functions.h", "fmi2FunctionTypes.h",
+                    "fmi2TypesPlatform.h"),
+        "absent": ("framework_fmi3.c", "fmi3Functions.h", "buildDescription.xml"),
+        "both": {"canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
+                 "providesDirectionalDerivative": "true"},
+        "ModelExchange": {"completedIntegratorStepNotNeeded": "true"},
+        "CoSimulation": {"canHandleVariableCommunicationStepSize": "true",
+                         "maxOutputDerivativeOrder": "0"},
+    },
+    "3.0": {
+        "platform": platform_tuple,
+        "sources": ("framework_fmi3.c", "fmi3Functions.h", "fmi3FunctionTypes.h",
+                    "fmi3PlatformTypes.h", "buildDescription.xml"),
+        "absent": ("framework_fmi2.c", "fmi2Functions.h"),
+        "both": {"canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
+                 "providesDirectionalDerivatives": "true", "providesAdjointDerivatives": "false"},
+        "ModelExchange": {"needsCompletedIntegratorStep": "false"},
+        "CoSimulation": {"canHandleVariableCommunicationStepSize": "true",
+                         "hasEventMode": "true", "maxOutputDerivativeOrder": "0"},
+    },
+}
+
+
+#: The number of continuous states of each plant.
+STATES = {"AGV": 2, "AGVDCMotor": 3, "BJTBias": 0, "Planar3Kinematics": 0, "Planar3Robot": 6,
+          "ScalarTV": 2}
+
+
+@pytest.mark.parametrize("fmi_version, model", BUILDS)
+def test_fmu_holds_binary_sources_and_both_interfaces(plant_fmus_by_version, fmi_version, model):
+    fmu, layout = plant_fmus_by_version[fmi_version][model], LAYOUTS[fmi_version]
+    assert fmu.name == f"{model}.fmu"
+    with zipfile.ZipFile(fmu) as archive:
         names = set(archive.namelist())
-    assert f"binaries/linux64/{model}.so" in names
-    for source in ("framework_fmi2.c", "model.c", "model_variables.c", "model_variables.h",
-                   "fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h",
-                   "fmi_pd_model.h"):
+        root = etree.fromstring(archive.read("modelDescription.xml"))
+    assert f"binaries/{layout['platform']}/{model}.so" in names
+    for source in layout["sources"] + ("fmi_pd_model.h", "model.c", "model.toml",
+                                       "model_variables.c", "model_variables.h"):
         assert f"sources/{source}" in names
-    md = read_model_description(str(plant_fmus[model]))
+    for source in layout["absent"]:
+        assert f"sources/{source}" not in names
+
+    md = read_model_description(str(fmu))
+    assert md.fmiVersion == fmi_version
+    assert (md.guid if fmi_version == "2.0" else md.instantiationToken) == source_guid(
+        model, fmi_version)
     assert md.modelExchange.modelIdentifier == md.coSimulation.modelIdentifier == model
-    for interface in (md.modelExchange, md.coSimulation):
+    assert md.numberOfContinuousStates == STATES[model] and md.numberOfEventIndicators == 0
+    for interface in (md.modelExchange, md.coSimulation):  # as fmpy reads them
         assert interface.canGetAndSetFMUstate and interface.canSerializeFMUstate
-        assert interface.providesDirectionalDerivative
+        if fmi_version == "2.0":  # fmpy drops providesDirectionalDerivatives of FMI 3.0
+            assert interface.providesDirectionalDerivative
+    (me,), (cs,) = root.findall("ModelExchange"), root.findall("CoSimulation")
+    for interface in (me, cs):
+        for flag, value in {**layout["both"], **layout[interface.tag]}.items():
+            assert interface.get(flag) == value, (interface.tag, flag)
 
 
 @pytest.mark.parametrize("model", PLANTS)
@@ -192,3 +257,137 @@ def test_on_demand_build_goes_to_the_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("FMI_PD_CACHE", str(tmp_path))
     path = builtin_fmu("ScalarTV")
     assert path == tmp_path / "ScalarTV.fmu" and path.is_file()
+
+
+# ------------------------------------------- the FMI 3.0 build against the FMI 2.0 build --
+
+#: Start values that make each plant move (its defaults rest at the origin).
+STARTS = {"AGV": {"y": 0.5, "K": 2.0}, "ScalarTV": {"y": 0.2}}
+
+
+def _input_signal(model: str, varying: bool) -> np.ndarray:
+    t = np.linspace(0.0, 2.0, 41)
+    u = np.sin(3.0 * t) if varying else np.full_like(t, 0.7)
+    if model == "AGV":
+        d = 0.1 * np.cos(t) if varying else np.full_like(t, -0.1)
+        return np.array(list(zip(t, u, d)),
+                        dtype=[("time", float), ("u", float), ("d", float)])
+    return np.array(list(zip(t, u)), dtype=[("time", float), ("u", float)])
+
+
+def _simulate(fmu: Path, model: str, fmi_type: str, varying: bool = True) -> np.ndarray:
+    return simulate_fmu(str(fmu), fmi_type=fmi_type, stop_time=2.0, output_interval=0.01,
+                        start_values=STARTS[model], input=_input_signal(model, varying),
+                        relative_tolerance=1e-8 if fmi_type == "ModelExchange" else None)
+
+
+@pytest.mark.parametrize("model", FMI3_MODELS)
+def test_fmi3_build_description_follows_the_schema(plant_fmus_by_version, model):
+    schema = Path(fmpy.__file__).parent / "schema" / "fmi3" / "fmi3BuildDescription.xsd"
+    with zipfile.ZipFile(plant_fmus_by_version["3.0"][model]) as archive:
+        document = etree.fromstring(archive.read("sources/buildDescription.xml"))
+    xsd = etree.XMLSchema(etree.parse(str(schema)))
+    assert xsd.validate(document), xsd.error_log
+    files = [f.get("name") for f in document.iter("SourceFile")]
+    assert files == ["framework_fmi3.c", "model_support.c", "model_variables.c", "model.c"]
+
+
+@pytest.mark.parametrize("model", FMI3_MODELS)
+def test_fmi3_keeps_the_fmi2_value_references_and_declares_time(plant_fmus_by_version, model):
+    md2 = read_model_description(str(plant_fmus_by_version["2.0"][model]))
+    md3 = read_model_description(str(plant_fmus_by_version["3.0"][model]))
+    vr2 = {v.name: v.valueReference for v in md2.modelVariables}
+    vr3 = {v.name: v.valueReference for v in md3.modelVariables}
+    n = len(load_declaration(model_source_dir() / model).variables)
+    assert vr3.pop("time") == n
+    assert vr3 == vr2
+    (time,) = [v for v in md3.modelVariables if v.causality == "independent"]
+    assert (time.name, time.type, time.variability, time.start) == ("time", "Float64",
+                                                                    "continuous", None)
+    by_name = {v.name: v for v in md3.modelVariables}
+    assert all(v.type == "Float64" for v in md3.modelVariables)
+    assert by_name["der(dy)"].derivative is by_name["dy"]
+    assert [u.variable.name for u in md3.derivatives] == ["der(y)", "der(dy)"]
+    assert {u.variable.name for u in md3.outputs} == {"y", "dy"}
+    der_dy = [u for u in md3.derivatives if u.variable.name == "der(dy)"][0]
+    expected = {"y", "dy", "u", "d"} if model == "AGV" else {"y", "dy", "u"}
+    assert {v.name for v in der_dy.dependencies} == expected
+
+
+def test_fmi2_build_is_unchanged_by_the_fmi3_files(plant_fmus_by_version):
+    """An FMI 2.0 FMU holds exactly the FMI 2.0 framework files and the shared numerics."""
+    fmu2 = plant_fmus_by_version["2.0"]["AGV"]
+    with zipfile.ZipFile(fmu2) as archive:
+        names = set(archive.namelist())
+    assert names == {"modelDescription.xml", "binaries/linux64/AGV.so",
+                     "sources/fmi2Functions.h", "sources/fmi2FunctionTypes.h",
+                     "sources/fmi2TypesPlatform.h", "sources/fmi_pd_model.h",
+                     "sources/framework_fmi2.c", "sources/model.c", "sources/model_support.c",
+                     "sources/model_support.h", "sources/model.toml",
+                     "sources/model_variables.c", "sources/model_variables.h"}
+    assert read_model_description(str(fmu2)).guid == source_guid("AGV")
+    assert source_guid("AGV") == source_guid("AGV", "2.0") != source_guid("AGV", "3.0")
+
+
+# ------------------------------------------------------------- same results as FMI 2.0 --
+
+@pytest.mark.parametrize("model", FMI3_MODELS)
+def test_co_simulation_matches_the_fmi2_build(plant_fmus_by_version, model):
+    """The same RK4 sub-stepping in both frameworks: identical to rounding."""
+    r2 = _simulate(plant_fmus_by_version["2.0"][model], model, "CoSimulation")
+    r3 = _simulate(plant_fmus_by_version["3.0"][model], model, "CoSimulation")
+    assert r3.dtype.names == r2.dtype.names and len(r3) == len(r2) == 201
+    assert np.ptp(r3["y"]) > 0.05  # the plant moves
+    for name in r2.dtype.names:
+        np.testing.assert_allclose(r3[name], r2[name], rtol=0, atol=1e-12, err_msg=name)
+
+
+@pytest.mark.parametrize("model", FMI3_MODELS)
+def test_model_exchange_matches_the_fmi2_build(plant_fmus_by_version, model):
+    r2 = _simulate(plant_fmus_by_version["2.0"][model], model, "ModelExchange")
+    r3 = _simulate(plant_fmus_by_version["3.0"][model], model, "ModelExchange")
+    assert len(r3) == len(r2) == 201
+    for name in r2.dtype.names:
+        np.testing.assert_allclose(r3[name], r2[name], rtol=0, atol=1e-8, err_msg=name)
+
+
+@pytest.mark.parametrize("model", FMI3_MODELS)
+def test_model_exchange_matches_co_simulation_to_solver_tolerance(plant_fmus_by_version, model):
+    """With a constant input (CS holds inputs over a step, ME interpolates them)."""
+    me = _simulate(plant_fmus_by_version["3.0"][model], model, "ModelExchange", varying=False)
+    cs = _simulate(plant_fmus_by_version["3.0"][model], model, "CoSimulation", varying=False)
+    for name in ("y", "dy"):
+        np.testing.assert_allclose(me[name], cs[name], rtol=0, atol=1e-5, err_msg=name)
+
+
+# ---------------------------------------------------------------- build and CLI --
+
+def test_up_to_date_is_per_fmi_version(plant_fmus_by_version):
+    folder = plant_fmus_by_version["3.0"]["ScalarTV"].parent
+    assert is_up_to_date("ScalarTV", folder, "3.0")
+    assert not is_up_to_date("ScalarTV", folder, "2.0")
+    assert not is_up_to_date("ScalarTV", folder)
+    assert fmu_guid(plant_fmus_by_version["3.0"]["ScalarTV"]) == source_guid("ScalarTV", "3.0")
+
+
+def test_unknown_fmi_version_is_a_clear_error(tmp_path):
+    with pytest.raises(InputError, match="unsupported FMI version '1.0'"):
+        build_fmu("AGV", tmp_path, fmi_version="1.0")
+    assert not any(tmp_path.iterdir())
+
+
+def test_cli_builds_fmi3(plant_fmus_by_version, tmp_path, capsys):
+    out = tmp_path / "fmi3"
+    assert main(["build", "--fmi-version", "3.0", "--out", str(out), "ScalarTV"]) == 0
+    assert capsys.readouterr().out.strip() == f"{out / 'ScalarTV.fmu'} built"
+    assert read_model_description(str(out / "ScalarTV.fmu")).fmiVersion == "3.0"
+    assert main(["build", "--fmi-version", "3.0", "--out", str(out), "ScalarTV"]) == 0
+    assert "(up to date)" in capsys.readouterr().out
+    # the default stays FMI 2.0: the FMI 3.0 FMU there is rebuilt as FMI 2.0
+    assert main(["build", "--out", str(out), "ScalarTV"]) == 0
+    assert capsys.readouterr().out.strip().endswith("built")
+    assert read_model_description(str(out / "ScalarTV.fmu")).fmiVersion == "2.0"
+    with pytest.raises(SystemExit):
+        main(["build", "--fmi-version", "1.0", "--out", str(out)])
+    assert "invalid choice" in capsys.readouterr().err
+    assert sorted(os.listdir(out)) == ["ScalarTV.fmu"]

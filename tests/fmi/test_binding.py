@@ -1,4 +1,9 @@
-"""The ctypes layer over FMI 2.0 binaries: bound calls, status checks, prepared I/O."""
+"""The ctypes layers over FMI 2.0 and 3.0 binaries (``fmi_pd.fmi.fmi2``, ``fmi_pd.fmi.fmi3`` and
+what they share in ``fmi_pd.fmi.binding``): bound calls, status checks, prepared I/O.
+
+Each test runs for both versions (ids ``fmi2``, ``fmi3``) unless it needs something one
+version has.
+"""
 
 from __future__ import annotations
 
@@ -8,13 +13,19 @@ import tracemalloc
 import numpy as np
 import pytest
 
+from fmi_pd.errors import InputError
 from fmi_pd.fmi.fmi2 import FMIError, FMU2Binary
-from fmi_pd.build import builtin_fmu
+from fmi_pd.fmi.fmi3 import FMI3Error, FMU3Binary
+
+#: Per FMI version: the binary class, its error class and the C functions' prefix.
+BINARIES = {"2.0": FMU2Binary, "3.0": FMU3Binary}
+ERRORS = {"2.0": FMIError, "3.0": FMI3Error}
+PREFIX = {"2.0": "fmi2", "3.0": "fmi3"}
 
 
 @pytest.fixture()
-def agv():
-    with FMU2Binary(builtin_fmu("AGV")) as binary:
+def agv(fmus, fmi_version):
+    with BINARIES[fmi_version](fmus["AGV"]) as binary:
         yield binary
 
 
@@ -26,30 +37,50 @@ def _initialized(binary, kind="CS", name="plant", **kw):
     return instance
 
 
-def test_functions_are_bound_once_with_their_types(agv):
+#: The argument types of doStep, by FMI version.
+DO_STEP_ARGTYPES = {
+    "2.0": [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int],
+    "3.0": [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool]
+    + [ctypes.c_void_p] * 4,
+}
+#: The function that reads Real / Float64 values, and where it takes the number of values.
+GET_REAL = {"2.0": ("fmi2GetReal", 2), "3.0": ("fmi3GetFloat64", -1)}
+
+
+def test_functions_are_bound_once_with_their_types(agv, fmi_version):
     table = agv.functions("CS")
     assert table is agv.functions("ME")  # one library serves both interfaces
-    assert table["fmi2DoStep"].argtypes == [ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
-                                            ctypes.c_int]
-    assert table["fmi2GetReal"].restype is ctypes.c_int
+    assert table[f"{PREFIX[fmi_version]}DoStep"].argtypes == DO_STEP_ARGTYPES[fmi_version]
+    get_real, n_values = GET_REAL[fmi_version]
+    assert table[get_real].argtypes[n_values] is ctypes.c_size_t  # nvr (2.0), nValues (3.0)
+    assert table[get_real].restype is ctypes.c_int
 
 
-def test_error_names_function_instance_and_the_fmus_message(agv):
+def test_error_names_function_instance_and_the_fmus_message(agv, fmi_version):
+    prefix = PREFIX[fmi_version]
     plant = _initialized(agv, name="my-plant")
     plant.do_step(0.0, 0.1)
-    with pytest.raises(FMIError) as info:
+    with pytest.raises(FMIError) as info:  # FMI3Error is an FMIError
         plant.do_step(0.5, 0.1)  # not the FMU's current time
     error = info.value
-    assert (error.function, error.instance, error.status) == ("fmi2DoStep", "my-plant", 3)
+    assert isinstance(error, ERRORS[fmi_version])
+    assert (error.function, error.instance, error.status) == (f"{prefix}DoStep", "my-plant", 3)
+    assert str(error).startswith(f"{prefix}DoStep returned {prefix}Error in instance 'my-plant': ")
     assert "currentCommunicationPoint 0.5 does not match" in str(error)
-    assert str(error).startswith("fmi2DoStep returned fmi2Error in instance 'my-plant'")
     assert any("does not match" in record.message for record in plant.log)
+    assert str(plant.log[-1]).startswith(f"[{prefix}Error] ")
 
 
-def test_set_real_refuses_nan_and_names_the_input(agv):
+def test_set_real_refuses_nan_and_names_the_input(agv, fmi_version):
     plant = _initialized(agv)
-    with pytest.raises(FMIError, match="value of input 'u' is NaN"):
+    with pytest.raises(ERRORS[fmi_version], match="value of input 'u' is NaN"):
         plant.set_real({"u": float("nan")})
+
+
+def test_versions_are_refused_by_the_other_loader(plant_fmus_by_version, fmi_version):
+    other = "3.0" if fmi_version == "2.0" else "2.0"
+    with pytest.raises(InputError, match=f"FMI {other}; this loader is FMI {fmi_version}"):
+        BINARIES[fmi_version](plant_fmus_by_version[other]["AGV"])
 
 
 def test_real_values_read_into_a_shared_buffer(agv):
@@ -66,17 +97,23 @@ def test_real_values_read_into_a_shared_buffer(agv):
 
 
 def test_step_calls_allocate_nothing(agv):
+    """Neither with values in a shared buffer nor in their own."""
     plant = _initialized(agv)
-    outputs, inputs = plant.real_values(["y", "dy"]), plant.real_values(["u"])
-    inputs.array[0] = 0.5
+    buffer = (ctypes.c_double * 5)()
+    outputs, inputs = plant.real_values(["y", "dy"], buffer, offset=2), plant.real_values(["u"])
+    own = plant.real_values(["y", "dy"])
+    inputs.array[0] = 1.0
     for n in range(100):  # warm up
-        inputs.set(), plant.do_step(n * 1e-3, 1e-3), outputs.get()
+        inputs.set(), plant.do_step(n * 1e-3, 1e-3), outputs.get(), own.get()
+    assert list(buffer[2:4]) == list(own.array) == list(plant.get_real(["y", "dy"]))
+    assert buffer[0] == buffer[1] == buffer[4] == 0.0 and buffer[3] > 0.05
     tracemalloc.start()
     before = tracemalloc.take_snapshot()
     for n in range(100, 10100):
         inputs.set()
         plant.do_step(n * 1e-3, 1e-3)
         outputs.get()
+        own.get()
     after = tracemalloc.take_snapshot()
     tracemalloc.stop()
     grown = sum(stat.size_diff for stat in after.compare_to(before, "filename"))
@@ -85,17 +122,21 @@ def test_step_calls_allocate_nothing(agv):
 
 def test_model_exchange_calls(agv):
     me = _initialized(agv, "ME")
-    assert me.n_states == 2 and me.state_names == ["y", "dy"]
-    assert not me.new_discrete_states().newDiscreteStatesNeeded
+    assert me.n_states == 2 and me.state_names == ["y", "dy"] and me.n_event_indicators == 0
+    info = me.new_discrete_states()  # fmi2NewDiscreteStates / fmi3UpdateDiscreteStates
+    assert not info.newDiscreteStatesNeeded and not info.nextEventTimeDefined
     me.enter_continuous_time_mode()
-    x = (ctypes.c_double * 2)(0.5, 0.0)
-    dx = (ctypes.c_double * 2)()
+    x, dx = (ctypes.c_double * 2)(0.5, 0.0), (ctypes.c_double * 2)()
     me.set_time(0.0)
     me.set_continuous_states(x)
     me.set_real({"u": 2.0})
     me.get_derivatives(dx)
     assert list(dx) == [0.0, pytest.approx(2.0 - 5.0 * np.sin(0.5))]  # eq. A6, M = K = 1
+    assert list(me.get_continuous_states()) == [0.5, 0.0]
     assert me.completed_integrator_step() == (False, False)
+    me.enter_event_mode()
+    assert not me.new_discrete_states().newDiscreteStatesNeeded
+    me.enter_continuous_time_mode()
 
 
 def test_fmu_state_round_trip(agv):
@@ -111,8 +152,34 @@ def test_fmu_state_round_trip(agv):
     plant.free_fmu_state(state)
 
 
-def test_directional_derivative_of_the_bjt_residuals():
-    with FMU2Binary(builtin_fmu("BJTBias")) as binary:
+def test_directional_derivative_in_model_exchange(agv):
+    me = _initialized(agv, "ME", "me")
+    me.new_discrete_states()
+    me.enter_continuous_time_mode()
+    of, wrt = me.real_values(["der(dy)"]), me.real_values(["u", "dy"])
+    seed, column = (ctypes.c_double * 2)(1.0, 0.0), (ctypes.c_double * 1)()
+    me.directional_derivative(of, wrt, seed, column)
+    assert column[0] == pytest.approx(1.0)  # 1 / M
+    seed[:] = [0.0, 1.0]
+    me.directional_derivative(of, wrt, seed, column)
+    assert column[0] == pytest.approx(-1.0)  # -K / M
+
+
+def test_logging_on_keeps_the_calls_and_close_cleans_up(fmus, fmi_version):
+    binary = BINARIES[fmi_version](fmus["AGV"])
+    plant = _initialized(binary, logging_on=True)
+    assert any(f"{PREFIX[fmi_version]}ExitInitializationMode" in r.message for r in plant.log)
+    folder = binary.unzip_dir
+    assert folder.is_dir()
+    binary.close()
+    assert not plant.alive and not folder.exists()
+
+
+# ------------------------------------------------------------------ FMI 2.0 only --
+
+def test_directional_derivative_of_the_bjt_residuals(plant_fmus):
+    """In Co-Simulation, of a plant without states (BJTBias is built as FMI 2.0 only)."""
+    with FMU2Binary(plant_fmus["BJTBias"]) as binary:
         bjt = _initialized(binary)
         bjt.set_real({"v1": 0.6, "v2": 5.0})
         of, wrt = bjt.real_values(["c1", "c2"]), bjt.real_values(["v1", "v2"])
@@ -124,13 +191,3 @@ def test_directional_derivative_of_the_bjt_residuals():
         bjt.set_real({"v2": 5.0 - h})
         minus = bjt.get_real(["c1", "c2"])
         np.testing.assert_allclose(list(column), (plus - minus) / (2 * h), rtol=1e-6)
-
-
-def test_logging_on_keeps_the_calls_and_close_cleans_up():
-    binary = FMU2Binary(builtin_fmu("AGV"))
-    plant = _initialized(binary, logging_on=True)
-    assert any("fmi2ExitInitializationMode" in r.message for r in plant.log)
-    folder = binary.unzip_dir
-    assert folder.is_dir()
-    binary.close()
-    assert not plant.alive and not folder.exists()

@@ -1,4 +1,5 @@
-"""Probing F and f of eq. 1 from Model Exchange FMUs, against independent models."""
+"""Probing F and f of eq. 1 from Model Exchange FMUs (``fmi_pd.plant.fmu_plant``), against
+independent models; the AGV and ScalarTV probes for both FMI versions (ids ``fmi2``, ``fmi3``)."""
 
 from __future__ import annotations
 
@@ -21,15 +22,34 @@ from helpers.robot_reference import (
     pose,
 )
 
-def test_agv_probe_is_exact(plant_fmus):
-    mapping = mapping_from_table({"fmu": "AGV", "u": ["u"], "d": ["d"], "y": ["y"], "dy": ["dy"],
-                                  "uncertain": {"M": [0.5, 1.5], "K": [0.5, 3.5]}})
-    plant = fmu_plant(plant_fmus["AGV"], mapping, disturbance=parameter_box({"d": (-1, 1)}))
+AGV_MAPPING = {"fmu": "AGV", "u": ["u"], "d": ["d"], "y": ["y"], "dy": ["dy"],
+               "uncertain": {"M": [0.5, 1.5], "K": [0.5, 3.5]}}
+
+
+def _agv_points(n: int = 8):
+    """Random (t, y, dy, d, p) of the AGV, p = (M, K) in its box."""
+    rng = np.random.default_rng(5)
+    t, y, dy = rng.uniform(0, 5, n), rng.uniform(-2, 2, (n, 1)), rng.uniform(-2, 2, (n, 1))
+    d, p = rng.uniform(-1, 1, (n, 1)), rng.uniform([0.5, 0.5], [1.5, 3.5], (n, 2))
+    return t, y, dy, d, p
+
+
+def test_agv_probe_is_exact(fmus, fmi_version):
+    plant = fmu_plant(fmus["AGV"], mapping_from_table(AGV_MAPPING),
+                      disturbance=parameter_box({"d": (-1, 1)}))
+    assert plant._directional  # providesDirectionalDerivatives, which fmpy drops for FMI 3.0
     p = np.array([1.2, 2.0])
     F = plant.F(0.0, np.array([0.3]), np.array([-0.4]), p)
     f = plant.f(0.0, np.array([0.3]), np.array([-0.4]), np.array([0.5]), p)
     assert F == pytest.approx(np.array([[1 / 1.2]]), rel=1e-9)
     assert f == pytest.approx([(0.5 - 2.0 * -0.4 - 1.2 * 5.0 * math.sin(0.3)) / 1.2], rel=1e-12)
+    # batched, at random points of the box
+    t, y, dy, d, p = _agv_points()
+    F, f = plant.F_many(t, y, dy, p), plant.f_many(t, y, dy, d, p)
+    np.testing.assert_allclose(F[:, 0, 0], 1.0 / p[:, 0], rtol=1e-9)  # eq. A6: F = 1 / M
+    np.testing.assert_allclose(
+        f[:, 0], (d[:, 0] - p[:, 1] * dy[:, 0] - p[:, 0] * 5.0 * np.sin(y[:, 0])) / p[:, 0],
+        rtol=1e-12, atol=1e-14)
     plant.close()
 
 
@@ -127,13 +147,15 @@ def test_close_frees_everything_and_leaves_no_files(plant_fmus, tmp_path, monkey
     assert list(tmp_path.iterdir()) == []
 
 
-def test_time_varying_plant_sees_the_time(plant_fmus):
+def test_time_varying_plant_sees_the_time(fmus, fmi_version):
     mapping = mapping_from_table({"fmu": "ScalarTV", "u": ["u"], "y": ["y"], "dy": ["dy"]})
-    plant = fmu_plant(plant_fmus["ScalarTV"], mapping)
+    plant = fmu_plant(fmus["ScalarTV"], mapping)
     for t in (0.0, 3.0, 7.5):
-        assert plant.F(t, np.zeros(1), np.zeros(1), np.zeros(0))[0, 0] == pytest.approx(
-            1 / (2 + math.sin(t / 5) ** 2), rel=1e-9)
-        assert plant.f(t, np.array([1.0]), np.array([0.5]), np.zeros(0), np.zeros(0))[0] == pytest.approx(
+        for y, dy in ((np.zeros(1), np.zeros(1)), (np.array([1.0]), np.array([0.5]))):
+            assert plant.F(t, y, dy, np.zeros(0))[0, 0] == pytest.approx(
+                1 / (2 + math.sin(t / 5) ** 2), rel=1e-9)
+        f = plant.f(t, np.array([1.0]), np.array([0.5]), np.zeros(0), np.zeros(0))
+        assert f[0] == pytest.approx(
             -0.5 ** 3 / 20 + (0.5 - 0.5 ** 3) / 100 + math.sin(0.5) * 0.25 / 5
             + math.atan(t / 5) * math.sin(t / 10), rel=1e-12)
     plant.close()
@@ -167,3 +189,32 @@ def test_dymola_mechanics_probe_agrees_with_a_simulated_response():
                        start_values={"M_A": 1.0}, stop_time=h, output_interval=h, output=["wA"])
     assert F[0, 0] == pytest.approx((run["wA"][-1] - run["wA"][0]) / h, rel=1e-3)
     assert F[0, 0] == pytest.approx(1 / 0.002, rel=1e-9)
+
+
+# ---------------------------------------------------- the FMI 3.0 build against FMI 2.0 --
+
+def test_fmi3_agv_probe_matches_the_fmi2_build(plant_fmus_by_version):
+    mapping = mapping_from_table(AGV_MAPPING)
+    disturbance = parameter_box({"d": (-1, 1)})
+    plants = {v: fmu_plant(plant_fmus_by_version[v]["AGV"], mapping, disturbance=disturbance)
+              for v in ("2.0", "3.0")}
+    t, y, dy, d, p = _agv_points()
+    F2, F3 = (plants[v].F_many(t, y, dy, p) for v in ("2.0", "3.0"))
+    f2, f3 = (plants[v].f_many(t, y, dy, d, p) for v in ("2.0", "3.0"))
+    np.testing.assert_allclose(F3, F2, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(f3, f2, rtol=1e-12, atol=1e-14)
+    for plant in plants.values():
+        plant.close()
+
+
+def test_fmi3_time_varying_probe_matches_the_fmi2_build(plant_fmus_by_version):
+    mapping = mapping_from_table({"fmu": "ScalarTV", "u": ["u"], "y": ["y"], "dy": ["dy"]})
+    plants = [fmu_plant(plant_fmus_by_version[v]["ScalarTV"], mapping) for v in ("2.0", "3.0")]
+    for t in (0.0, 3.0, 7.5):
+        y, dy, none = np.array([1.0]), np.array([0.5]), np.zeros(0)
+        F2, F3 = (plant.F(t, y, dy, none) for plant in plants)
+        f2, f3 = (plant.f(t, y, dy, none, none) for plant in plants)
+        np.testing.assert_allclose(F3, F2, rtol=1e-12)
+        np.testing.assert_allclose(f3, f2, rtol=1e-12)
+    for plant in plants:
+        plant.close()

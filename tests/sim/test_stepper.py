@@ -1,19 +1,18 @@
-"""The fixed-step master: against independent solutions, its grid, ordering and timing."""
+"""The stepper (``fmi_pd.sim.stepper``): runs against independent solutions, the integrators,
+the grid, when an input reaches a block, sample times."""
 
 from __future__ import annotations
 
 import math
-import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from fmi_pd.blocks import PWM, Constant, DCMotor, Expression, PDLaw
-from fmi_pd.sim import AlgebraicLoopError, Block, FMUBlock, FunctionBlock, Loop, SimulationError
+from fmi_pd.blocks import Constant, Expression, PDLaw
+from fmi_pd.build import builtin_fmu
 from fmi_pd.errors import InputError
-from fmi_pd.build import build_fmu, builtin_fmu
+from fmi_pd.sim import Block, FMUBlock, Loop
 
 # The AGV of eq. A6 with its FMU's start values: M y'' + K y' + M g0 sin(y) = u + d.
 M, K, G0 = 1.0, 1.0, 5.0
@@ -114,69 +113,6 @@ def test_new_input_reaches_the_plant_over_the_next_step():
     assert abs(result["plant.dy"][k + 1] - expected[1]) < 1e-9
 
 
-# ------------------------------------------------------------------------ ordering --
-
-def _passthrough(name: str) -> FunctionBlock:
-    return FunctionBlock(lambda t, u: (u[0] + 1.0,), ["u"], ["y"])
-
-
-def test_order_follows_direct_feedthrough_not_declaration():
-    loop = Loop(step=0.1)
-    for name in ("c", "b", "a"):
-        loop.add(name, _passthrough(name))
-    loop.add("src", Constant(0.0))
-    loop.connect("src.y", "a.u")
-    loop.connect("a.y", "b.u")
-    loop.connect("b.y", "c.u")
-    assert loop.order() == ["src", "a", "b", "c"]
-    result = loop.run(0.2)
-    assert np.all(result["c.y"] == 3.0)  # every block sees its input at the same t_n
-
-
-def test_algebraic_loop_is_an_error_naming_the_blocks():
-    loop = Loop(step=0.1)
-    loop.add("x", Constant(0.0))
-    for name in ("p", "q", "s"):
-        loop.add(name, FunctionBlock(lambda t, u: (u[0] + u[1],), ["u", "v"], ["y"]))
-    loop.connect(["x.y", "x.y", "x.y"], ["p.v", "q.v", "s.v"])
-    loop.connect(["p.y", "q.y", "s.y"], ["q.u", "s.u", "p.u"])
-    with pytest.raises(AlgebraicLoopError) as info:
-        loop.run(0.1)
-    assert sorted(info.value.blocks) == ["p", "q", "s"]
-    assert "p -> q -> s -> p" in str(info.value)
-
-
-def test_algebraic_loop_through_an_fmu_with_direct_feedthrough():
-    """BJTBias's outputs depend on its inputs (model structure): a loop through it is one."""
-    loop = Loop(step=0.1)
-    loop.add("bjt", FMUBlock(builtin_fmu("BJTBias"), "CS"))
-    loop.add("law", FunctionBlock(lambda t, u: (0.0, 0.0), ["c1", "c2"], ["v1", "v2"]))
-    loop.connect(["bjt.c1", "bjt.c2"], ["law.c1", "law.c2"])
-    loop.connect(["law.v1", "law.v2"], ["bjt.v1", "bjt.v2"])
-    with pytest.raises(AlgebraicLoopError, match="bjt -> law -> bjt|law -> bjt -> law"):
-        loop.order()
-
-
-def test_a_state_breaks_the_loop():
-    """The PD law feeds through; the plant (outputs = states) does not: no algebraic loop."""
-    assert agv_pd_loop("CS", 0.01).order() == ["plant", "ref", "pd"]
-
-
-def test_connection_errors_name_the_port():
-    loop = Loop(step=0.1)
-    loop.add("pd", PDLaw(a=1.0))
-    loop.add("plant", FMUBlock(builtin_fmu("AGV")))
-    with pytest.raises(InputError, match="block 'plant' has no output 'q'"):
-        loop.connect("plant.q", "pd.y")
-    with pytest.raises(InputError, match="no block named 'nope'"):
-        loop.connect("nope.y", "pd.y")
-    loop.connect("plant.y", "pd.y")
-    with pytest.raises(InputError, match="already connected"):
-        loop.connect("plant.dy", "pd.y")
-    with pytest.raises(InputError, match="unconnected inputs: pd.r, pd.dr, pd.dy"):
-        loop.run(0.1)
-
-
 # -------------------------------------------------------------------- sample times --
 
 class Counter(Block):
@@ -214,181 +150,3 @@ def test_sample_time_must_be_a_multiple_of_the_step():
     loop.connect("clock.t", "slow.u")
     with pytest.raises(InputError, match="block 'slow': sample_time"):
         loop.run(0.1)
-
-
-def test_cs_fmu_with_its_own_step():
-    """A CS FMU with sample_time 5 h steps by 5 h and holds its outputs in between."""
-    loop = Loop(step=0.01)
-    loop.add("u", Constant(1.0, ["u"]))
-    loop.add("plant", FMUBlock(builtin_fmu("AGV"), "CS", start={"g0": 0.0}, sample_time=0.05))
-    loop.connect("u.u", "plant.u")
-    y = loop.run(0.5)["plant.y"]
-    assert np.all(y[1:5] == y[0]) and y[5] > y[4] and np.all(y[6:10] == y[5])
-    exact = 0.5 - 1 + math.exp(-0.5)  # y'' + y' = 1 from rest
-    assert abs(y[-1] - exact) < 1e-9
-
-
-# ----------------------------------------------------------- several FMUs, failure --
-
-MOTOR_TOML = '''
-# test only: the DC motor of eq. A10 as an FMU of its own (an actuator FMU).
-[model]
-name = "DCMotorA10"
-description = "u' = -(R/L) u - (H^2/L) dy + (H g/L) v"
-solver_step = 1e-4
-
-[[parameter]]
-name = "R"
-start = 20.0
-
-[[parameter]]
-name = "L"
-start = 0.1
-
-[[parameter]]
-name = "H"
-start = 1.0
-
-[[parameter]]
-name = "g"
-start = 20.0
-
-[[input]]
-name = "v"
-start = 0.0
-
-[[input]]
-name = "dy"
-start = 0.0
-
-[[state]]
-name = "u"
-start = 0.0
-derivative_depends = ["u", "v", "dy"]
-'''
-
-MOTOR_C = '''
-#include "fmi_pd_model.h"
-void model_equations(double time, Variables *v)
-{
-    (void)time;
-    v->der_u = -v->R / v->L * v->u - v->H * v->H / v->L * v->dy + v->H * v->g / v->L * v->v;
-}
-'''
-
-
-@pytest.fixture(scope="module")
-def motor_fmu(tmp_path_factory) -> Path:
-    source = tmp_path_factory.mktemp("motor") / "DCMotorA10"
-    source.mkdir()
-    (source / "model.toml").write_text(textwrap.dedent(MOTOR_TOML))
-    (source / "model.c").write_text(textwrap.dedent(MOTOR_C))
-    return build_fmu(source, tmp_path_factory.mktemp("fmus"))
-
-
-def _a6_loop(kind: str, motor: str, motor_fmu: Path | None = None) -> Loop:
-    """Example A6 with a DC motor: reference, PD, PWM, motor, AGV (K = 1, g0 = 0: eq. A9)."""
-    loop = Loop(step=1e-3)
-    loop.add("ref", Expression(lambda t: (math.sin(t), math.cos(t)), ["r", "dr"]))
-    loop.add("pd", PDLaw(a=5.0, G=3.0))
-    loop.add("pwm", PWM(period=0.01, u_max=200.0))
-    if motor == "inside":
-        loop.add("plant", FMUBlock(builtin_fmu("AGVDCMotor"), kind))
-        loop.connect("pwm.y", "plant.v")
-    else:
-        motor_block = FMUBlock(motor_fmu, kind) if motor == "fmu" else DCMotor(R=20.0)
-        loop.add("motor", motor_block)
-        loop.add("plant", FMUBlock(builtin_fmu("AGV"), kind, start={"g0": 0.0}))
-        loop.connect(["pwm.y", "plant.dy"], ["motor.v", "motor.dy"])
-        loop.connect("motor.u", "plant.u")
-    loop.connect(["ref.r", "ref.dr", "plant.y", "plant.dy"], ["pd.r", "pd.dr", "pd.y", "pd.dy"])
-    loop.connect("pd.u", "pwm.u")
-    return loop
-
-
-def test_actuator_fmu_driving_plant_fmu_equals_one_fmu(motor_fmu):
-    """ME: one RK4 over all states, so motor FMU + AGV FMU == AGVDCMotor == Python motor."""
-    one = _a6_loop("ME", "inside").run(2.0)
-    two = _a6_loop("ME", "fmu", motor_fmu).run(2.0)
-    python = _a6_loop("ME", "python").run(2.0)
-    for other in (two, python):
-        assert np.abs(other["plant.y"] - one["plant.y"]).max() < 1e-12
-        assert np.abs(other["pd.u"] - one["pd.u"]).max() < 1e-9
-    assert np.abs(one["plant.y"] - np.sin(one["time"])).max() < 0.05  # it tracks
-    # CS with one FMU: the FMU's RK4 (substeps 1e-4) against the master's (1e-3)
-    assert np.abs(_a6_loop("CS", "inside").run(2.0)["plant.y"] - one["plant.y"]).max() < 1e-5
-    # CS with two FMUs: each steps on its own with the other's output held over the step
-    # (a one-step coupling delay of the motor force: a different, still tracking, loop)
-    split = _a6_loop("CS", "fmu", motor_fmu).run(2.0)
-    python_motor = _a6_loop("CS", "python").run(2.0)
-    assert np.abs(split["plant.y"] - python_motor["plant.y"]).max() < 1e-6
-    assert 1e-4 < np.abs(split["plant.y"] - one["plant.y"]).max() < 0.02
-
-
-@pytest.mark.parametrize("kind", ["CS", "ME"])
-def test_plant_failure_keeps_the_rows_computed_so_far(kind):
-    """A huge gain makes the AGV blow up; the FMU's NaN/Inf error names the variable."""
-    loop = Loop(step=0.01)
-    start = {"solver_step": 0.01} if kind == "CS" else None
-    loop.add("plant", FMUBlock(builtin_fmu("AGV"), kind, start=start))
-    loop.add("ref", Constant([1.0, 0.0], ["r", "dr"]))
-    loop.add("pd", PDLaw(a=1e3, G=1e3))
-    loop.connect(["ref.r", "ref.dr", "plant.y", "plant.dy"], ["pd.r", "pd.dr", "pd.y", "pd.dy"])
-    loop.connect("pd.u", "plant.u")
-    with pytest.raises(SimulationError) as info:
-        loop.run(10.0)
-    error = info.value
-    assert "'plant'" in str(error) and "fmi2" in str(error)
-    assert any(f"'{v}' is" in str(error) for v in ("y", "dy", "der(y)", "der(dy)", "u")), error
-    assert ("NaN" in str(error)) or ("infinite" in str(error))
-    partial = error.result
-    assert 1 <= len(partial) < 1001 and partial.dtype.names[0] == "time"
-    assert np.all(np.isfinite(partial["time"]))
-    np.testing.assert_array_equal(partial["time"], np.arange(len(partial)) * 0.01)
-    assert error.block == "plant" and error.time >= partial["time"][-1]
-
-
-@pytest.mark.parametrize("kind", ["CS", "ME"])
-def test_plant_blowing_up_inside_the_fmu(kind):
-    """Eq. 77 from y = -100 escapes in finite time; the FMU reports the NaN, naming it."""
-    loop = Loop(step=0.01)
-    loop.add("plant", FMUBlock(builtin_fmu("ScalarTV"), kind, start={"y": -100.0, "dy": 1.0}))
-    with pytest.raises(SimulationError, match=r"derivative 'der\(dy\)' is (NaN|infinite)") as info:
-        loop.run(10.0)
-    partial = info.value.result
-    assert 100 < len(partial) < 1000 and np.all(np.isfinite(partial["plant.y"]))
-    assert info.value.time == pytest.approx(partial["time"][-1])
-
-
-def test_python_block_failure_names_the_block():
-    loop = Loop(step=0.1)
-    loop.add("c", Constant(1.0))
-    loop.add("bad", FunctionBlock(lambda t, u: (1.0 / (u[0] - 1.0),), ["u"], ["y"]))
-    loop.connect("c.y", "bad.u")
-    with pytest.raises(SimulationError, match="in block 'bad'") as info:
-        loop.run(1.0)
-    assert len(info.value.result) == 0 and isinstance(info.value.__cause__, ZeroDivisionError)
-
-
-# ------------------------------------------------------------ built from data, pickled --
-
-def test_loop_from_a_dict_pickles_for_worker_processes():
-    """What a scenario loader does: blocks and connections as data; runs in another process."""
-    import pickle
-
-    spec = {
-        "step": 1e-3,
-        "blocks": {
-            "plant": FMUBlock(builtin_fmu("AGV"), "CS", start={"M": 1.2}),
-            "ref": Constant([0.5, 0.0], ["r", "dr"]),
-            "pd": PDLaw(a=5.0, G=3.0),
-        },
-        "connections": [(["ref.r", "ref.dr", "plant.y", "plant.dy"],
-                         ["pd.r", "pd.dr", "pd.y", "pd.dy"]),
-                        ("pd.u", "plant.u")],
-    }
-    loop = Loop(spec["step"], blocks=spec["blocks"], connections=spec["connections"])
-    first = loop.run(1.0)
-    copy = pickle.loads(pickle.dumps(loop))
-    assert np.array_equal(copy.run(1.0), first)
-    assert abs(first["pd.e"][-1]) < 0.02

@@ -1,0 +1,181 @@
+"""An FMU as a block (``fmi_pd.sim.fmu_block``): its own step in Co-Simulation, several FMUs in
+one loop, and the FMI 3.0 build of a plant in a loop against the FMI 2.0 build."""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fmi_pd.blocks import PWM, Constant, DCMotor, Expression, PDLaw
+from fmi_pd.build import build_fmu, builtin_fmu
+from fmi_pd.fmi.fmi3 import FMU3Binary
+from fmi_pd.sim import FMUBlock, Loop
+from helpers.versions import FMI3_MODELS
+
+
+def test_cs_fmu_with_its_own_step():
+    """A CS FMU with sample_time 5 h steps by 5 h and holds its outputs in between."""
+    loop = Loop(step=0.01)
+    loop.add("u", Constant(1.0, ["u"]))
+    loop.add("plant", FMUBlock(builtin_fmu("AGV"), "CS", start={"g0": 0.0}, sample_time=0.05))
+    loop.connect("u.u", "plant.u")
+    y = loop.run(0.5)["plant.y"]
+    assert np.all(y[1:5] == y[0]) and y[5] > y[4] and np.all(y[6:10] == y[5])
+    exact = 0.5 - 1 + math.exp(-0.5)  # y'' + y' = 1 from rest
+    assert abs(y[-1] - exact) < 1e-9
+
+
+# ---------------------------------------------------- an actuator FMU and a plant FMU --
+
+MOTOR_TOML = '''
+# test only: the DC motor of eq. A10 as an FMU of its own (an actuator FMU).
+[model]
+name = "DCMotorA10"
+description = "u' = -(R/L) u - (H^2/L) dy + (H g/L) v"
+solver_step = 1e-4
+
+[[parameter]]
+name = "R"
+start = 20.0
+
+[[parameter]]
+name = "L"
+start = 0.1
+
+[[parameter]]
+name = "H"
+start = 1.0
+
+[[parameter]]
+name = "g"
+start = 20.0
+
+[[input]]
+name = "v"
+start = 0.0
+
+[[input]]
+name = "dy"
+start = 0.0
+
+[[state]]
+name = "u"
+start = 0.0
+derivative_depends = ["u", "v", "dy"]
+'''
+
+MOTOR_C = '''
+#include "fmi_pd_model.h"
+void model_equations(double time, Variables *v)
+{
+    (void)time;
+    v->der_u = -v->R / v->L * v->u - v->H * v->H / v->L * v->dy + v->H * v->g / v->L * v->v;
+}
+'''
+
+
+@pytest.fixture(scope="module")
+def motor_fmu(tmp_path_factory) -> Path:
+    source = tmp_path_factory.mktemp("motor") / "DCMotorA10"
+    source.mkdir()
+    (source / "model.toml").write_text(textwrap.dedent(MOTOR_TOML))
+    (source / "model.c").write_text(textwrap.dedent(MOTOR_C))
+    return build_fmu(source, tmp_path_factory.mktemp("fmus"))
+
+
+def _a6_loop(kind: str, motor: str, motor_fmu: Path | None = None) -> Loop:
+    """Example A6 with a DC motor: reference, PD, PWM, motor, AGV (K = 1, g0 = 0: eq. A9)."""
+    loop = Loop(step=1e-3)
+    loop.add("ref", Expression(lambda t: (math.sin(t), math.cos(t)), ["r", "dr"]))
+    loop.add("pd", PDLaw(a=5.0, G=3.0))
+    loop.add("pwm", PWM(period=0.01, u_max=200.0))
+    if motor == "inside":
+        loop.add("plant", FMUBlock(builtin_fmu("AGVDCMotor"), kind))
+        loop.connect("pwm.y", "plant.v")
+    else:
+        motor_block = FMUBlock(motor_fmu, kind) if motor == "fmu" else DCMotor(R=20.0)
+        loop.add("motor", motor_block)
+        loop.add("plant", FMUBlock(builtin_fmu("AGV"), kind, start={"g0": 0.0}))
+        loop.connect(["pwm.y", "plant.dy"], ["motor.v", "motor.dy"])
+        loop.connect("motor.u", "plant.u")
+    loop.connect(["ref.r", "ref.dr", "plant.y", "plant.dy"], ["pd.r", "pd.dr", "pd.y", "pd.dy"])
+    loop.connect("pd.u", "pwm.u")
+    return loop
+
+
+def test_actuator_fmu_driving_plant_fmu_equals_one_fmu(motor_fmu):
+    """ME: one RK4 over all states, so motor FMU + AGV FMU == AGVDCMotor == Python motor."""
+    one = _a6_loop("ME", "inside").run(2.0)
+    two = _a6_loop("ME", "fmu", motor_fmu).run(2.0)
+    python = _a6_loop("ME", "python").run(2.0)
+    for other in (two, python):
+        assert np.abs(other["plant.y"] - one["plant.y"]).max() < 1e-12
+        assert np.abs(other["pd.u"] - one["pd.u"]).max() < 1e-9
+    assert np.abs(one["plant.y"] - np.sin(one["time"])).max() < 0.05  # it tracks
+    # CS with one FMU: the FMU's RK4 (substeps 1e-4) against the master's (1e-3)
+    assert np.abs(_a6_loop("CS", "inside").run(2.0)["plant.y"] - one["plant.y"]).max() < 1e-5
+    # CS with two FMUs: each steps on its own with the other's output held over the step
+    # (a one-step coupling delay of the motor force: a different, still tracking, loop)
+    split = _a6_loop("CS", "fmu", motor_fmu).run(2.0)
+    python_motor = _a6_loop("CS", "python").run(2.0)
+    assert np.abs(split["plant.y"] - python_motor["plant.y"]).max() < 1e-6
+    assert 1e-4 < np.abs(split["plant.y"] - one["plant.y"]).max() < 0.02
+
+
+# ------------------------------------- the FMI 3.0 build in a loop, against the FMI 2.0 build --
+
+def _pd_loop(fmu: Path, kind: str) -> np.ndarray:
+    """The Loop docstring example: eq. 18 with a = 5, G = 3 around the plant, r = sin t."""
+    loop = Loop(step=1e-3)
+    loop.add("plant", FMUBlock(fmu, kind, start={"y": 0.3}))
+    loop.add("ref", Expression(lambda t: (math.sin(t), math.cos(t)), ["r", "dr"]))
+    loop.add("pd", PDLaw(a=5.0, G=3.0))
+    loop.connect(["ref.r", "ref.dr", "plant.y", "plant.dy"], ["pd.r", "pd.dr", "pd.y", "pd.dy"])
+    loop.connect("pd.u", "plant.u")
+    with loop:
+        return loop.run(5.0)
+
+
+@pytest.mark.parametrize("kind", ["CS", "ME"])
+@pytest.mark.parametrize("model", FMI3_MODELS)
+def test_closed_loop_matches_the_fmi2_build(plant_fmus_by_version, model, kind):
+    r2 = _pd_loop(plant_fmus_by_version["2.0"][model], kind)
+    r3 = _pd_loop(plant_fmus_by_version["3.0"][model], kind)
+    assert r3.dtype.names == r2.dtype.names and len(r3) == len(r2) == 5001
+    assert abs(r3["pd.e"][0]) > 0.2 and abs(r3["pd.e"][-1]) < 0.05  # the loop tracks
+    for name in r2.dtype.names:
+        np.testing.assert_allclose(r3[name], r2[name], rtol=0, atol=1e-10, err_msg=name)
+
+
+@pytest.mark.parametrize("kind", ["CS", "ME"])
+def test_jacobian_outputs_match_the_fmi2_build(plant_fmus_by_version, kind):
+    """FMUBlock's Jacobian outputs come from fmi3GetDirectionalDerivative."""
+    results = []
+    for version in ("2.0", "3.0"):
+        loop = Loop(step=1e-2)
+        loop.add("plant", FMUBlock(plant_fmus_by_version[version]["AGV"], kind,
+                                   start={"M": 2.0, "K": 3.0},
+                                   jacobian=(["der(dy)"], ["u", "dy"])))
+        loop.add("u", Expression(lambda t: math.sin(t), ["u"]))
+        loop.connect("u.u", "plant.u")
+        with loop:
+            results.append(loop.run(2.0))
+    r2, r3 = results
+    np.testing.assert_allclose(r3["plant.J11"], 0.5, rtol=1e-9)  # d der(dy) / d u = 1 / M
+    np.testing.assert_allclose(r3["plant.J12"], -1.5, rtol=1e-9)  # d der(dy) / d dy = -K / M
+    assert np.ptp(r3["plant.dy"]) > 0.1
+    for name in r2.dtype.names:
+        np.testing.assert_allclose(r3[name], r2[name], rtol=0, atol=1e-10, err_msg=name)
+
+
+def test_fmu_block_reads_fmi3_ports(plant_fmus_by_version):
+    block = FMUBlock(plant_fmus_by_version["3.0"]["AGV"], "ME")
+    assert block.fmi_version == "3.0"
+    assert block.input_names == ("u", "d") and block.output_names == ("y", "dy")
+    assert block.state_names == ("y", "dy") and block.feedthrough_inputs() == frozenset()
+    assert isinstance(block.binary, FMU3Binary)
+    block.close()
