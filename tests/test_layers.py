@@ -7,7 +7,7 @@
     export        blocks         plant
     build         sim            design
                   fmi
-    errors, tables, files, plots, progress      (utilities)
+    errors, tables, files, plots, progress, children      (utilities)
 
 Every import of every module, at any depth (functions and ``TYPE_CHECKING`` blocks too), is
 held against the rules below; a new module in a package obeys its package's rule.
@@ -25,13 +25,14 @@ import fmi_pd
 PACKAGE = Path(fmi_pd.__file__).parent
 
 #: What each part of the package may import from fmi_pd (beyond itself).
-UTILITIES = {"errors", "tables", "files", "plots", "progress"}
+UTILITIES = {"errors", "tables", "files", "plots", "progress", "children"}
 ALLOWED = {
     "errors": set(),
     "tables": {"errors"},
     "files": {"errors"},
     "plots": {"files"},
     "progress": set(),
+    "children": {"errors"},
     "fmi": {"errors"},
     "design": {"errors"},
     "build": {"errors", "tables", "files"},

@@ -26,7 +26,7 @@ def test_too_tight_a_bound_exits_1(tmp_path, capsys):
     junit = tmp_path / "junit.xml"
     assert main(["check", str(path), "--junit", str(junit), "--workers", "1"]) == 1
     assert "FAIL tracking" in capsys.readouterr().out
-    assert 'failures="1"' in junit.read_text()
+    assert 'failures="4"' in junit.read_text()  # one testcase per vertex and check
 
 
 def test_settles_check_fails_when_the_level_is_never_kept(tmp_path, capsys):

@@ -13,6 +13,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
+from fmi_pd.fmi import extraction_root
 from fmi_pd.errors import InputError
 from fmi_pd.fmi.fmi2 import FMIError, FMU2Binary
 from fmi_pd.fmi.fmi3 import FMI3Error, FMU3Binary
@@ -169,10 +170,10 @@ def test_logging_on_keeps_the_calls_and_close_cleans_up(fmus, fmi_version):
     binary = BINARIES[fmi_version](fmus["AGV"])
     plant = _initialized(binary, logging_on=True)
     assert any(f"{PREFIX[fmi_version]}ExitInitializationMode" in r.message for r in plant.log)
-    folder = binary.unzip_dir
-    assert folder.is_dir()
+    folder = binary.unzip_dir  # the FMU's shared extraction, removed at the process's exit
+    assert folder.is_dir() and folder.parent == extraction_root()
     binary.close()
-    assert not plant.alive and not folder.exists()
+    assert not plant.alive and not binary._libraries
 
 
 # ------------------------------------------------------------------ FMI 2.0 only --

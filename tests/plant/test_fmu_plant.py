@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from fmi_pd.fmi import set_extraction_root
 from fmi_pd.design.boxes import parameter_box
 from fmi_pd.plant.fmu_plant import fmu_plant
 from fmi_pd.errors import InputError
@@ -124,10 +125,8 @@ def test_instances_are_pooled_and_reconfigured(plant_fmus):
     fresh.close()
 
 
-def test_close_frees_everything_and_leaves_no_files(plant_fmus, tmp_path, monkeypatch):
-    import tempfile
-
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where the FMU is unzipped
+def test_close_frees_everything_and_leaves_no_files(plant_fmus, tmp_path):
+    set_extraction_root(tmp_path)  # where the FMU is unzipped (this test owns the folder)
     mapping = mapping_from_table({"fmu": "AGV", "u": ["u"], "y": ["y"], "dy": ["dy"],
                                   "uncertain": {"M": [0.5, 1.5]}})
     plant = fmu_plant(plant_fmus["AGV"], mapping)
@@ -135,16 +134,22 @@ def test_close_frees_everything_and_leaves_no_files(plant_fmus, tmp_path, monkey
     plant.F(0.0, np.zeros(1), np.zeros(1), np.array([0.7]))
     instances = [inst.fmu for inst in plant._instances.values()]
     assert len(instances) == 2 and all(fmu.alive for fmu in instances)
-    assert plant.binary.unzip_dir.is_dir() and list(tmp_path.iterdir())
-    plant.close()
-    assert not any(fmu.alive for fmu in instances)
-    assert list(tmp_path.iterdir()) == []
-    plant.close()  # idempotent
-    # a refused mapping unzips nothing that stays behind either
-    with pytest.raises(InputError, match="continuous states"):
-        fmu_plant(plant_fmus["AGVDCMotor"], mapping_from_table(
-            {"fmu": "AGVDCMotor", "u": ["v"], "y": ["y"], "dy": ["dy"]}))
-    assert list(tmp_path.iterdir()) == []
+    try:
+        assert plant.binary.unzip_dir.is_dir() and plant.binary.unzip_dir.parent == tmp_path
+        plant.close()
+        assert not any(fmu.alive for fmu in instances) and not plant.binary._libraries
+        plant.close()  # idempotent
+        # one extraction per FMU content: a second plant of the same FMU unzips nothing more
+        again = fmu_plant(plant_fmus["AGV"], mapping)
+        assert again.binary.unzip_dir == plant.binary.unzip_dir
+        again.close()
+        # a refused mapping leaves nothing behind but its FMU's extraction
+        with pytest.raises(InputError, match="continuous states"):
+            fmu_plant(plant_fmus["AGVDCMotor"], mapping_from_table(
+                {"fmu": "AGVDCMotor", "u": ["v"], "y": ["y"], "dy": ["dy"]}))
+        assert len(list(tmp_path.iterdir())) == 2 and not list(tmp_path.glob(".*"))
+    finally:
+        set_extraction_root(None)
 
 
 def test_time_varying_plant_sees_the_time(fmus, fmi_version):

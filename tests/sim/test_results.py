@@ -10,7 +10,7 @@ from fmpy.util import read_csv as fmpy_read_csv
 
 from fmi_pd.blocks import Expression, PDLaw
 from fmi_pd.sim import FMUBlock, Loop, read_csv, write_csv
-from fmi_pd.sim.results import Recorder, result_dtype
+from fmi_pd.sim.results import Recorder, read_rows, result_dtype
 from fmi_pd.build import builtin_fmu
 
 
@@ -46,8 +46,8 @@ def test_csv_round_trips_through_fmpy(tmp_path):
 
 def test_csv_keeps_non_finite_values_of_a_failed_run(tmp_path):
     recorder = Recorder(["time", "x"], 3)
-    recorder.data[:2] = [[0.0, 1.0], [0.1, -np.inf]]
-    recorder.n = 2
+    recorder.chunk(0)[:2] = [[0.0, 1.0], [0.1, -np.inf]]
+    recorder.counter.value = 2
     partial = recorder.result()
     write_csv(partial, tmp_path / "partial.csv")
     back = fmpy_read_csv(tmp_path / "partial.csv")
@@ -62,3 +62,22 @@ def test_bad_names_are_refused():
     table = np.zeros(2, dtype=[("time", float), ('a,b', float)])
     with pytest.raises(ValueError):
         write_csv(table, "unused.csv")
+
+
+def test_a_recorder_file_keeps_the_completed_rows_for_another_reader(tmp_path):
+    """Rows go to the file in chunks as they come; a reader gets the completed ones (and the
+    block that was active), e.g. after the writing process died."""
+    Recorder.CHUNK_ROWS, chunk = 4, Recorder.CHUNK_ROWS
+    try:
+        recorder = Recorder(["time", "x"], 10, tmp_path / "rows", blocks=["plant", "pd"])
+        for n in range(7):
+            recorder.chunk(n // recorder.chunk_rows)[n % recorder.chunk_rows] = [0.1 * n, n]
+            recorder.counter.value = n + 1
+        recorder.active.value = 1
+        rows, active = read_rows(tmp_path / "rows")
+        assert len(rows) == 7 and rows["x"].tolist() == list(range(7)) and active == "pd"
+        assert len(recorder._chunks) == 2  # nothing allocated for rows not yet reached
+        np.testing.assert_array_equal(recorder.result()["x"], rows["x"])
+        recorder.close()
+    finally:
+        Recorder.CHUNK_ROWS = chunk

@@ -31,7 +31,7 @@ from fmi_pd.scenario.format import Scenario, load_scenario
 from fmi_pd.sim import FMUBlock, SimulationError, read_rows
 
 __all__ = ["RunResult", "RunsInterrupted", "run_scenario", "run_points", "run_box",
-           "box_points", "scenario_fmus", "DEFAULT_TIMEOUT"]
+           "box_points", "scenario_fmus", "check_runnable", "DEFAULT_TIMEOUT"]
 
 
 @dataclass(frozen=True)
@@ -143,6 +143,14 @@ def scenario_fmus(scenario: Scenario) -> list[Path]:
     return paths
 
 
+def check_runnable(scenario: Scenario, gain: GainForm | None = None) -> None:
+    """Refuse, before any run, a scenario whose loop cannot be built or run: a bad FMU (the
+    archive checks), a bad block or connection, an unconnected input, an algebraic loop.
+    Nothing is instantiated: this reads model descriptions and builds the blocks only."""
+    scenario_fmus(scenario)
+    build_loop(scenario, gain).validate()
+
+
 def _in_child(scenario: Scenario, overrides: Mapping[str, float], bounds: Mapping[str, float],
               unbounded: str, gain: GainForm | None, rows: str, extractions: str) -> RunResult:
     """One point, in a child process: the rows go to the file `rows`, the verdicts back."""
@@ -190,7 +198,7 @@ def run_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
     RunsInterrupted
         On SIGINT or SIGTERM (every child ended), with every point's result so far.
     """
-    scenario_fmus(scenario)  # refuse a bad FMU once, here, before any child
+    check_runnable(scenario, gain)  # bad input is refused here (exit 2), before any child
     bounds = dict(bounds or {})
     timeout = scenario.timeout if timeout is None else timeout
     folder = Path(tempfile.mkdtemp(prefix="fmi-pd-runs-"))

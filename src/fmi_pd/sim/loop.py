@@ -223,6 +223,21 @@ class Loop:
                 if block.inputs_required
                 for port in block.input_names if (name, port) not in self.sources]
 
+    def validate(self) -> list[str]:
+        """Check that the loop can run (every required input connected, no algebraic loop);
+        returns the evaluation order.
+
+        Raises
+        ------
+        InputError
+            Naming the unconnected inputs, or the blocks of a cycle
+            (:class:`AlgebraicLoopError`).
+        """
+        unconnected = self.unconnected_inputs()
+        if unconnected:
+            raise InputError(f"unconnected inputs: {', '.join(unconnected)}")
+        return self.order()
+
     def signal_names(self) -> list[str]:
         """The result's columns: ``time``, then ``<block>.<output>`` in the order of the blocks."""
         return ["time"] + [f"{name}.{port}" for name, block in self.blocks.items()

@@ -45,12 +45,9 @@ class Stepper:
     def __init__(self, loop: Loop, n_steps: int, record_to: str | None = None) -> None:
         self.loop, self.n_steps = loop, n_steps
         self.t0, self.h = loop.start_time, loop.step
-        unconnected = loop.unconnected_inputs()
-        if unconnected:
-            raise InputError(f"unconnected inputs: {', '.join(unconnected)}")
+        order = loop.validate()
         for block in loop.blocks.values():
             block.start(self.t0, self.h)
-        order = loop.order()
 
         self.slot: dict[tuple[str, str], int] = {}
         for name, block in loop.blocks.items():
