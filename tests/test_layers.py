@@ -7,7 +7,7 @@
     export        blocks         plant
     build         sim            design
                   fmi
-    errors, tables, files, plots, progress, children      (utilities)
+    errors, tables, files, plots, progress, children, compiler      (utilities)
 
 Every import of every module, at any depth (functions and ``TYPE_CHECKING`` blocks too), is
 held against the rules below; a new module in a package obeys its package's rule.
@@ -25,7 +25,7 @@ import fmi_pd
 PACKAGE = Path(fmi_pd.__file__).parent
 
 #: What each part of the package may import from fmi_pd (beyond itself).
-UTILITIES = {"errors", "tables", "files", "plots", "progress", "children"}
+UTILITIES = {"errors", "tables", "files", "plots", "progress", "children", "compiler"}
 ALLOWED = {
     "errors": set(),
     "tables": {"errors"},
@@ -33,9 +33,10 @@ ALLOWED = {
     "plots": {"files"},
     "progress": set(),
     "children": {"errors"},
-    "fmi": {"errors"},
+    "compiler": {"errors"},
+    "fmi": {"errors", "compiler"},
     "design": {"errors"},
-    "build": {"errors", "tables", "files"},
+    "build": {"errors", "tables", "files", "compiler"},
     "sim": {"errors", "files", "fmi"},
     "plant": {"errors", "tables", "fmi", "design"},
     "blocks": {"errors", "sim", "design"},

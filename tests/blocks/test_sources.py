@@ -56,4 +56,4 @@ def test_reference_signal_takes_any_r_dr_ddr_callable():
     block = ReferenceSignal(lambda t: (np.array([t, 2 * t]), np.array([1.0, 2.0]),
                                        np.zeros(2)), m=2)
     assert block.output_names == ("r1", "r2", "dr1", "dr2", "ddr1", "ddr2")
-    assert block.outputs(3.0, (), ()) == [3.0, 6.0, 1.0, 2.0, 0.0, 0.0]
+    assert block.outputs(3.0, (), ()) == (3.0, 6.0, 1.0, 2.0, 0.0, 0.0)

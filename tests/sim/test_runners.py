@@ -53,4 +53,5 @@ def test_python_block_failure_names_the_block():
     loop.connect("c.y", "bad.u")
     with pytest.raises(SimulationError, match="in block 'bad'") as info:
         loop.run(1.0)
-    assert len(info.value.result) == 0 and isinstance(info.value.__cause__, ZeroDivisionError)
+    # 1/0 on the block's arrays raises, as it does on floats
+    assert len(info.value.result) == 0 and isinstance(info.value.__cause__, ArithmeticError)

@@ -6,8 +6,12 @@ contains it).
 
 from __future__ import annotations
 
-from fmi_pd.sim.block import Block, Floats
+from typing import Sequence
+
+import numpy as np
+
 from fmi_pd.errors import InputError
+from fmi_pd.sim.block import Block, Signals
 
 __all__ = ["PWM", "DCMotor"]
 
@@ -42,7 +46,8 @@ class PWM(Block):
     >>> pwm = PWM(period=0.01, u_max=10.0)
     >>> pwm.start(0.0, 0.001)
     >>> # input 5 -> duty 0.75: 7.5 steps high, then low
-    >>> [pwm.outputs(n * 0.001, pwm.update(0.0, (0.0,), (5.0,)), (5.0,))[0] for n in (0, 7, 8)]
+    >>> x = pwm.update(0.0, (np.zeros(1),), (np.full(1, 5.0),))
+    >>> [float(pwm.outputs(n * 0.001, x, (np.full(1, 5.0),))[0][0]) for n in (0, 7, 8)]
     [10.0, 0.0, -10.0]
     """
 
@@ -56,7 +61,6 @@ class PWM(Block):
         self.quantize = bool(quantize)
         super().__init__(["u"], ["y"])
         self._span = self.u_max - self.u_min
-        self._high, self._low = (self.u_max,), (self.u_min,)
         self._t0, self._inv_h, self._k = 0.0, 1.0, 1
 
     def start(self, t0: float, h: float) -> None:
@@ -66,28 +70,23 @@ class PWM(Block):
         self._t0, self._inv_h, self._k = t0, 1.0 / h, int(k)
         self.sample_time = h  # evaluated at every step, held over the integrator's stages
 
-    def initial_state(self) -> Floats:
+    def initial_state(self) -> Sequence[float]:
         return (0.0,)  # the duty cycle of the current period
 
-    def duty(self, u: float) -> float:
-        """The duty cycle ``delta`` of the held input `u`."""
-        delta = (u - self.u_min) / self._span
-        return 0.0 if delta < 0.0 else 1.0 if delta > 1.0 else delta
+    def duty(self, u: np.ndarray) -> np.ndarray:
+        """The duty cycle ``delta`` of the held input `u`, clipped to ``[0, 1]``."""
+        return np.clip((u - self.u_min) / self._span, 0.0, 1.0)
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
-        # Called at every step: no helper calls on the usual path (j > 0).
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         j = round((t - self._t0) * self._inv_h) % self._k  # the step's place in its period
         delta = x[0] if j else self.duty(u[0])
         high = delta * self._k - j  # the part of step j that is high
         if self.quantize:
-            high = 1.0 if high >= 0.5 else 0.0
-        if high >= 1.0:
-            return self._high
-        if high <= 0.0:
-            return self._low
-        return (self.u_min + self._span * high,)
+            high = np.where(high >= 0.5, 1.0, 0.0)
+        partial = self.u_min + self._span * high
+        return (np.where(high >= 1.0, self.u_max, np.where(high <= 0.0, self.u_min, partial)),)
 
-    def update(self, t: float, x: Floats, u: Floats) -> Floats:
+    def update(self, t: float, x: Signals, u: Signals) -> Signals:
         if round((t - self._t0) * self._inv_h) % self._k:
             return x
         return (self.duty(u[0]),)
@@ -120,11 +119,11 @@ class DCMotor(Block):
         super().__init__(["v", "dy"], ["u"], feedthrough=False)
         self._a, self._b, self._c = self.R / self.L, self.H ** 2 / self.L, self.H * self.g / self.L
 
-    def initial_state(self) -> Floats:
+    def initial_state(self) -> Sequence[float]:
         return (self.u0,)
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         return x
 
-    def derivatives(self, t: float, x: Floats, u: Floats) -> Floats:
+    def derivatives(self, t: float, x: Signals, u: Signals) -> Signals:
         return (-self._a * x[0] - self._b * u[1] + self._c * u[0],)

@@ -10,14 +10,13 @@ All track a scalar position ``y`` with velocity ``dy`` (the AGV of Appendix A).
 
 from __future__ import annotations
 
-import math
 from typing import Callable, Sequence
 
 import numpy as np
 from scipy.linalg import expm
 
-from fmi_pd.sim.block import Block, Floats
 from fmi_pd.errors import InputError
+from fmi_pd.sim.block import Block, Signals
 
 __all__ = ["InverseDynamicsPID", "FeedbackLinearizationLaw", "OneStepMPC", "SignLaw"]
 
@@ -39,19 +38,19 @@ class InverseDynamicsPID(Block):
         super().__init__(["r", "dr", "ddr", "y", "dy"], ["u", "e", "de"],
                          sample_time=sample_time)
 
-    def initial_state(self) -> Floats:
+    def initial_state(self) -> Sequence[float]:
         return (0.0,)
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         r, dr, ddr, y, dy = u
         e, de = r - y, dr - dy
         return (self.K_hat * dy + self.M_hat * ddr + self.Kp * e + self.Ki * x[0]
                 + self.Kd * de, e, de)
 
-    def derivatives(self, t: float, x: Floats, u: Floats) -> Floats:
+    def derivatives(self, t: float, x: Signals, u: Signals) -> Signals:
         return (u[0] - u[3],)
 
-    def update(self, t: float, x: Floats, u: Floats) -> Floats:
+    def update(self, t: float, x: Signals, u: Signals) -> Signals:
         return (x[0] + self.sample_time * (u[0] - u[3]),)  # sampled: rectangle rule
 
 
@@ -68,10 +67,10 @@ class FeedbackLinearizationLaw(Block):
         self.M_hat, self.Kp, self.Kd, self.g0 = float(M_hat), float(Kp), float(Kd), float(g0)
         super().__init__(["r", "dr", "y", "dy"], ["u", "e", "de"], sample_time=sample_time)
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         r, dr, y, dy = u
         e, de = r - y, dr - dy
-        return (self.M_hat * self.g0 * math.sin(y) + self.Kp * e + self.Kd * de, e, de)
+        return (self.M_hat * self.g0 * np.sin(y) + self.Kp * e + self.Kd * de, e, de)
 
 
 class OneStepMPC(Block):
@@ -117,10 +116,10 @@ class OneStepMPC(Block):
             float(u_max)
         super().__init__(["y", "dy"], ["u", "e"], sample_time=self.T)
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
-        predicted_free = float(self.CAd[0] * u[0] + self.CAd[1] * u[1])
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
+        predicted_free = self.CAd[0] * u[0] + self.CAd[1] * u[1]
         v = (float(self.reference(t + self.T)) - predicted_free) / self.CBd
-        return (min(max(v, self.u_min), self.u_max), float(self.reference(t)) - u[0])
+        return (np.clip(v, self.u_min, self.u_max), float(self.reference(t)) - u[0])
 
 
 class SignLaw(Block):
@@ -136,7 +135,7 @@ class SignLaw(Block):
         self.amplitude, self.lam = float(amplitude), float(lam)
         super().__init__(["r", "dr", "y", "dy"], ["u", "e", "de"], sample_time=sample_time)
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         e, de = u[0] - u[2], u[1] - u[3]
         s = e + self.lam * de
-        return (math.copysign(self.amplitude, s) if s != 0.0 else 0.0, e, de)
+        return (np.where(s != 0.0, np.copysign(self.amplitude, s), 0.0), e, de)

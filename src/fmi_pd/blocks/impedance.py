@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from fmi_pd.sim.block import Block, Floats, vector_names
+from typing import Sequence
+
+from fmi_pd.blocks.arrays import matmul
 from fmi_pd.errors import InputError
+from fmi_pd.sim.block import Block, Signals, vector_names
 
 __all__ = ["Impedance"]
 
@@ -49,14 +52,14 @@ class Impedance(Block):
         super().__init__(vector_names("Fe", self.m),
                          [*vector_names("delta", self.m), *vector_names("ddelta", self.m)])
 
-    def initial_state(self) -> Floats:
+    def initial_state(self) -> Sequence[float]:
         return (0.0,) * self.m
 
-    def _rate(self, x: Floats, u: Floats) -> np.ndarray:
-        return self.A @ np.asarray(x, dtype=float) + self.Ka_inv @ np.asarray(u, dtype=float)
+    def _rate(self, x: Signals, u: Signals) -> np.ndarray:
+        return matmul(self.A, np.asarray(x)) + matmul(self.Ka_inv, np.asarray(u))
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
-        return [*x, *self._rate(x, u).tolist()]
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
+        return np.concatenate([np.asarray(x), self._rate(x, u)])
 
-    def derivatives(self, t: float, x: Floats, u: Floats) -> Floats:
-        return self._rate(x, u).tolist()
+    def derivatives(self, t: float, x: Signals, u: Signals) -> Signals:
+        return self._rate(x, u)

@@ -13,13 +13,14 @@
 
 from __future__ import annotations
 
-from typing import Callable, Protocol, Sequence, Union
+from typing import Any, Callable, Protocol, Sequence, Union
 
 import numpy as np
 
+from fmi_pd.blocks.arrays import matmul, solve
 from fmi_pd.design.synthesis import GainForm
 from fmi_pd.errors import InputError
-from fmi_pd.sim.block import Block, Floats, vector_names
+from fmi_pd.sim.block import Block, Signals, vector_names
 
 __all__ = [
     "GainSchedule",
@@ -48,7 +49,11 @@ class GainSchedule(Protocol):
     shape: tuple[int, int]
 
     def __call__(self, t: float, z: np.ndarray) -> np.ndarray:
-        """``G`` at time `t` from the values `z` of :attr:`input_names`."""
+        """``G`` at time `t` from the values `z` of :attr:`input_names` (one point)."""
+
+    def apply(self, t: float, z: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``G v`` of every point: `z` the rows of :attr:`input_names` ``(k, N)``, `v` ``(m, N)``;
+        returns ``(r, N)``."""
 
 
 def jacobian_names(m: int, name: str = "J") -> list[str]:
@@ -66,6 +71,10 @@ class JacobianTransposeGain:
     def __call__(self, t: float, z: np.ndarray) -> np.ndarray:
         return self.g * z.reshape(self.m, self.m).T
 
+    def apply(self, t: float, z: np.ndarray, v: np.ndarray) -> np.ndarray:
+        J = z.reshape(self.m, self.m, -1)  # J[i, j] of every point
+        return self.g * sum(J[i] * v[i] for i in range(self.m))  # g J^T v
+
 
 class JacobianInverseGain:
     """``G = g J^{-1}(beta)`` of eq. 65, from the inputs ``J11 .. Jmm``."""
@@ -76,6 +85,9 @@ class JacobianInverseGain:
 
     def __call__(self, t: float, z: np.ndarray) -> np.ndarray:
         return self.g * np.linalg.inv(z.reshape(self.m, self.m))
+
+    def apply(self, t: float, z: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return self.g * solve(z.reshape(self.m, self.m, -1), v)  # g J^-1 v
 
 
 class FunctionGain:
@@ -98,6 +110,9 @@ class FunctionGain:
 
     def __call__(self, t: float, z: np.ndarray) -> np.ndarray:
         return np.asarray(self.function(t, z), dtype=float).reshape(self.shape)
+
+    def apply(self, t: float, z: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return np.stack([self(t, z[:, i]) @ v[:, i] for i in range(v.shape[1])], axis=1)
 
 
 Gain = Union[float, Sequence[Sequence[float]], np.ndarray, GainSchedule, GainForm]
@@ -149,6 +164,9 @@ class PDLaw(Block):
     (('r', 'dr', 'y', 'dy'), ('u', 'e', 'de'))
     >>> pd.outputs(0.0, (), (1.0, 0.0, 0.0, 0.0))  # u = 3 * 2 * 25 * 1
     (150.0, 1.0, 0.0)
+    >>> import numpy as np                         # two points at once
+    >>> pd.outputs(0.0, (), np.array([[1.0, 2.0], [0.0, 0.0], [0.0, 1.0], [0.0, 0.0]]))[0]
+    array([150., 150.])
     """
 
     def __init__(self, a: float, G: Gain = 1.0, m: int = 1, *, compensation: bool = False,
@@ -191,17 +209,23 @@ class PDLaw(Block):
         """``G`` at time `t` given the schedule inputs `z`."""
         return self.schedule(t, z) if self.schedule is not None else self.matrix
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
-        if self.scalar:  # one channel: plain floats, the common case of the appendix
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
+        if self.scalar:  # one channel, the common case of the appendix
             e, de = u[0] - u[2], u[1] - u[3]
             v = self._g * (self._k2 * e + self._k1 * de)
             return (v + u[4] if self.compensation else v, e, de)
         w, m = np.asarray(u, dtype=float), self.m
+        one = w.ndim == 1  # a single point given as floats (a direct call)
+        if one:
+            w = w[:, None]
         e, de = w[:m] - w[2 * m:3 * m], w[m:2 * m] - w[3 * m:4 * m]
-        v = self.gain(t, w[self._z]) @ (self._k2 * e + self._k1 * de)
+        v = self._k2 * e + self._k1 * de
+        v = matmul(self.matrix, v) if self.schedule is None else \
+            self.schedule.apply(t, w[self._z], v)
         if self.compensation:
             v = v + w[self._uc]
-        return [*v.tolist(), *e.tolist(), *de.tolist()]
+        y = np.concatenate([v, e, de])
+        return y[:, 0].tolist() if one else y
 
 
 class ModelCompensation(Block):
@@ -235,11 +259,24 @@ class ModelCompensation(Block):
         super().__init__([*vector_names("ddr", m), *vector_names("y", m), *vector_names("dy", m)],
                          vector_names("uc", self.r))
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         w, m = np.asarray(u, dtype=float), self.m
         ddr, y, dy = w[:m], w[m:2 * m], w[2 * m:]
-        pinv = np.linalg.pinv(np.atleast_2d(self.F(t, y, dy))) if callable(self.F) else self._pinv
-        return (pinv @ (ddr - np.ravel(self.f(t, y, dy)))).tolist()
+        return _pseudo_inverse_times(self, t, y, dy, ddr - _nominal_f(self.f, t, y, dy))
+
+
+def _nominal_f(f: Callable, t: float, y: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """The nominal ``f(t, y, dy)`` (a function of one point's vectors) of every point."""
+    return np.stack([np.ravel(f(t, y[:, i], dy[:, i])) for i in range(y.shape[1])], axis=1)
+
+
+def _pseudo_inverse_times(law: Any, t: float, y: np.ndarray, dy: np.ndarray,
+                          w: np.ndarray) -> np.ndarray:
+    """``F^+ w`` of every point: the law's constant pseudo-inverse, or ``F(t, y, dy)``'s."""
+    if not callable(law.F):
+        return matmul(law._pinv, w)
+    return np.stack([np.linalg.pinv(np.atleast_2d(law.F(t, y[:, i], dy[:, i]))) @ w[:, i]
+                     for i in range(w.shape[1])], axis=1)
 
 
 class LinearizingLaw(Block):
@@ -278,11 +315,10 @@ class LinearizingLaw(Block):
                          [*vector_names("u", self.r), *vector_names("e", m),
                           *vector_names("de", m)], sample_time=sample_time)
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         w, m = np.asarray(u, dtype=float), self.m
         r, dr, ddr, y, dy = (w[i * m:(i + 1) * m] for i in range(5))
         e, de = r - y, dr - dy
-        pinv = np.linalg.pinv(np.atleast_2d(self.F(t, y, dy))) if callable(self.F) else self._pinv
-        v = pinv @ (self.h * 2.0 * self.a ** 2 * e + self.h * 2.0 * self.a * de + ddr
-                    - np.ravel(self.f(t, y, dy)))
-        return [*v.tolist(), *e.tolist(), *de.tolist()]
+        w = (self.h * 2.0 * self.a ** 2 * e + self.h * 2.0 * self.a * de + ddr
+             - _nominal_f(self.f, t, y, dy))
+        return np.concatenate([_pseudo_inverse_times(self, t, y, dy, w), e, de])

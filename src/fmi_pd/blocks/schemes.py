@@ -19,9 +19,10 @@ from typing import Sequence
 
 import numpy as np
 
-from fmi_pd.sim.block import Block, Floats, vector_names
+from fmi_pd.blocks.arrays import solve
 from fmi_pd.blocks.pd import jacobian_names
 from fmi_pd.errors import InputError
+from fmi_pd.sim.block import Block, Signals, vector_names
 
 __all__ = ["InversionScheme"]
 
@@ -61,17 +62,18 @@ class InversionScheme(Block):
         super().__init__(names, [*vector_names("q", m), *vector_names("dq", m)],
                          feedthrough=False)
 
-    def initial_state(self) -> Floats:
+    def initial_state(self) -> Sequence[float]:
         return self._x0
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         return x
 
-    def derivatives(self, t: float, x: Floats, u: Floats) -> Floats:
+    def derivatives(self, t: float, x: Signals, u: Signals) -> Signals:
         m, a = self.m, self.a
-        w = np.asarray(u, dtype=float)
-        dq = np.asarray(x[m:], dtype=float)
-        J = w[3 * m:].reshape(m, m)
+        w = np.asarray(u)
+        dq = np.asarray(x)[m:]
+        J = w[3 * m:].reshape(m, m, -1)  # J[i, j] of every point (rows J11, J12, ...)
         eps = w[:m] - w[2 * m:3 * m]
-        deps = w[m:2 * m] - J @ dq
-        return [*x[m:], *np.linalg.solve(J, 2.0 * a * a * eps + 2.0 * a * deps).tolist()]
+        J_dq = sum(J[:, j] * dq[j] for j in range(m))
+        deps = w[m:2 * m] - J_dq
+        return np.concatenate([dq, solve(J, 2.0 * a * a * eps + 2.0 * a * deps)])

@@ -13,8 +13,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from fmi_pd.sim.block import Block, Floats, vector_names
+from fmi_pd.blocks.arrays import matmul
 from fmi_pd.errors import InputError
+from fmi_pd.sim.block import Block, Signals, vector_names
 
 __all__ = ["Gain", "Sum", "ZeroOrderHold", "RealDerivative", "UniformNoise"]
 
@@ -39,8 +40,8 @@ class Gain(Block):
         p, m = self.K.shape
         super().__init__(vector_names(input, m), vector_names(output, p))
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
-        return (self.K @ np.asarray(u, dtype=float)).tolist()
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
+        return matmul(self.K, np.asarray(u))
 
 
 class Sum(Block):
@@ -69,7 +70,7 @@ class Sum(Block):
         names = [n for base in terms for n in vector_names(base, m)]
         super().__init__(names, vector_names(output, m))
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         m = self.m
         return [sum(w * u[k * m + i] for k, w in enumerate(self.weights)) for i in range(m)]
 
@@ -90,7 +91,7 @@ class ZeroOrderHold(Block):
             raise InputError(f"ZeroOrderHold: T must be > 0, got {T}")
         super().__init__(vector_names("u", m), vector_names("y", m), sample_time=float(T))
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         return u
 
 
@@ -117,14 +118,14 @@ class RealDerivative(Block):
         self._z0 = tuple(float(v) for v in np.broadcast_to(initial, (self.m,)))
         super().__init__(vector_names("u", m), vector_names("y", m))
 
-    def initial_state(self) -> Floats:
+    def initial_state(self) -> Sequence[float]:
         return self._z0
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
-        return [(ui - zi) / self.tau for ui, zi in zip(u, x)]
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
+        return (np.asarray(u) - x) / self.tau
 
-    def derivatives(self, t: float, x: Floats, u: Floats) -> Floats:
-        return [(ui - zi) / self.tau for ui, zi in zip(u, x)]
+    def derivatives(self, t: float, x: Signals, u: Signals) -> Signals:
+        return (np.asarray(u) - x) / self.tau
 
 
 class UniformNoise(Block):
@@ -157,6 +158,7 @@ class UniformNoise(Block):
         self._rng = np.random.default_rng(self.seed)
         self.sample_time = self.period if self.period is not None else h
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
-        # A sampled block is evaluated exactly once per sample, so each call is one draw.
-        return (self._rng.uniform(-1.0, 1.0, self.m) * self.amplitude).tolist()
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
+        # A sampled block is evaluated exactly once per sample, so each call is one draw; every
+        # point of a batch gets the same draw, the one a single run gets.
+        return tuple(self._rng.uniform(-1.0, 1.0, self.m) * self.amplitude)

@@ -14,13 +14,12 @@ Vector signals are scalar ports named as the FMUs name them (:func:`vector_names
 
 from __future__ import annotations
 
-import bisect
 from typing import Callable, Sequence
 
 import numpy as np
 
-from fmi_pd.sim.block import Block, Floats, vector_names
 from fmi_pd.errors import InputError
+from fmi_pd.sim.block import Block, Signals, vector_names
 
 __all__ = ["Constant", "Expression", "PiecewiseLinear", "ReferenceFilter", "ReferenceSignal"]
 
@@ -35,15 +34,20 @@ class Constant(Block):
         Output names; ``vector_names("y", len(values))`` by default.
     """
 
+    time_only = True
+
     def __init__(self, values: float | Sequence[float], names: Sequence[str] | None = None) -> None:
-        self.values = tuple(float(v) for v in np.atleast_1d(values))
+        self.values = np.atleast_1d(np.asarray(values, dtype=float)).reshape(-1)
         super().__init__((), names or vector_names("y", len(self.values)), feedthrough=False)
         if len(self.output_names) != len(self.values):
             raise InputError(f"Constant: {len(self.values)} values for "
                              f"{len(self.output_names)} names")
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
-        return self.values
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
+        return tuple(self.values)
+
+    def outputs_at(self, times: np.ndarray) -> np.ndarray:
+        return np.repeat(self.values[:, None], len(times), axis=1)
 
 
 class Expression(Block):
@@ -57,6 +61,9 @@ class Expression(Block):
         Output names.
     sample_time : float, optional
         Sample (and hold) the expression with this period.
+    vectorized : bool
+        `function` also takes an array of times and returns one array of values per output
+        (a numpy expression), so a whole chunk of the time grid is one call.
 
     Examples
     --------
@@ -65,17 +72,27 @@ class Expression(Block):
     (0.0, 1.0)
     """
 
+    time_only = True
+
     def __init__(self, function: Callable[[float], float | Sequence[float]],
-                 names: Sequence[str] = ("y",), *, sample_time: float | None = None) -> None:
+                 names: Sequence[str] = ("y",), *, sample_time: float | None = None,
+                 vectorized: bool = False) -> None:
         super().__init__((), names, sample_time=sample_time, feedthrough=False)
-        self.function = function
+        self.function, self.vectorized = function, bool(vectorized)
         self._single = len(self.output_names) == 1
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         y = self.function(t)
-        if isinstance(y, (tuple, list)):
-            return y
-        return (float(y),) if self._single and not hasattr(y, "__len__") else list(y)
+        if self._single and np.ndim(y) == 0:
+            return (float(y),)
+        return tuple(float(v) for v in y)
+
+    def outputs_at(self, times: np.ndarray) -> np.ndarray:
+        if self.vectorized:
+            y = self.function(times)
+            return np.broadcast_to(np.asarray(y, dtype=float).reshape(
+                len(self.output_names), -1), (len(self.output_names), len(times)))
+        return np.array([self.outputs(t, (), ()) for t in times.tolist()]).T
 
 
 class PiecewiseLinear(Block):
@@ -96,27 +113,35 @@ class PiecewiseLinear(Block):
     (0.5,)
     """
 
+    time_only = True
+
     def __init__(self, times: Sequence[float], values: Sequence, name: str = "r") -> None:
-        self.times = [float(t) for t in times]
+        self.times = np.asarray(times, dtype=float).reshape(-1)
         table = np.asarray(values, dtype=float)
         table = table.reshape(len(self.times), -1) if table.ndim == 1 else table
         if table.ndim != 2 or table.shape[0] != len(self.times) or len(self.times) < 1:
             raise InputError(f"PiecewiseLinear: values of shape {np.shape(values)} do not match "
                              f"{len(self.times)} times")
-        if any(b <= a for a, b in zip(self.times, self.times[1:])):
+        if np.any(np.diff(self.times) <= 0):
             raise InputError("PiecewiseLinear: times must be strictly increasing")
-        self.values = [tuple(row) for row in table.tolist()]
+        self.values = table
         super().__init__((), vector_names(name, table.shape[1]), feedthrough=False)
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
-        times, values = self.times, self.values
-        k = bisect.bisect_right(times, t)
-        if k == 0:
-            return values[0]
-        if k == len(times):
-            return values[-1]
-        w = (t - times[k - 1]) / (times[k] - times[k - 1])
-        return tuple(a + w * (b - a) for a, b in zip(values[k - 1], values[k]))
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
+        return tuple(self.outputs_at(np.array([float(t)]))[:, 0].tolist())
+
+    def outputs_at(self, times: np.ndarray) -> np.ndarray:
+        """``a + w (b - a)`` between the breakpoints around each time, held outside."""
+        k = np.searchsorted(self.times, times, side="right")
+        inner = np.clip(k, 1, len(self.times) - 1)
+        t0, t1 = self.times[inner - 1], self.times[inner]
+        a, b = self.values[inner - 1], self.values[inner]
+        w = ((times - t0) / (t1 - t0))[:, None] if len(self.times) > 1 else \
+            np.zeros((len(times), 1))
+        y = a + w * (b - a)
+        y[k == 0] = self.values[0]
+        y[k == len(self.times)] = self.values[-1]
+        return y.T
 
 
 class ReferenceFilter(Block):
@@ -157,17 +182,17 @@ class ReferenceFilter(Block):
             raise InputError(f"ReferenceFilter: initial must have shape (3, {m}) or ({m},)")
         self._x0 = tuple(x0.reshape(-1).tolist())
 
-    def initial_state(self) -> Floats:
+    def initial_state(self) -> Sequence[float]:
         return self._x0
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         return x
 
-    def derivatives(self, t: float, x: Floats, u: Floats) -> Floats:
+    def derivatives(self, t: float, x: Signals, u: Signals) -> Signals:
         f1, f2, f3, m = *self.coefficients, self.m
         r, dr, ddr = x[:m], x[m:2 * m], x[2 * m:]
-        jerk = [f1 * (ut - ri) - f2 * dri - f3 * ddri for ut, ri, dri, ddri in zip(u, r, dr, ddr)]
-        return [*dr, *ddr, *jerk]
+        jerk = f1 * (np.asarray(u) - r) - f2 * dr - f3 * ddr
+        return np.concatenate([dr, ddr, jerk])
 
 
 class ReferenceSignal(Block):
@@ -177,7 +202,8 @@ class ReferenceSignal(Block):
     ----------
     reference : callable
         Returns three floats or three arrays of shape ``(m,)``, e.g. a
-        :class:`fmi_pd.design.references.Reference`.
+        :class:`fmi_pd.design.references.Reference`, whose ``evaluate(times)`` (arrays of
+        shape ``(len(times), m)``) then serves whole chunks of the time grid at once.
     m : int
         Number of channels.
 
@@ -187,16 +213,25 @@ class ReferenceSignal(Block):
     --------
     >>> import math
     >>> ReferenceSignal(lambda t: (math.sin(t), math.cos(t), -math.sin(t))).outputs(0.0, (), ())
-    [0.0, 1.0, -0.0]
+    (0.0, 1.0, -0.0)
     """
+
+    time_only = True
 
     def __init__(self, reference: Callable[[float], tuple], m: int = 1) -> None:
         super().__init__((), [*vector_names("r", m), *vector_names("dr", m),
                               *vector_names("ddr", m)], feedthrough=False)
         self.reference, self.m = reference, int(m)
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         r, dr, ddr = self.reference(t)
-        if self.m == 1 and not hasattr(r, "__len__"):
-            return [float(r), float(dr), float(ddr)]
-        return np.concatenate([np.ravel(r), np.ravel(dr), np.ravel(ddr)]).tolist()
+        return tuple(np.concatenate([np.ravel(r), np.ravel(dr), np.ravel(ddr)]).tolist())
+
+    def outputs_at(self, times: np.ndarray) -> np.ndarray:
+        evaluate = getattr(self.reference, "evaluate", None)
+        if evaluate is None:
+            return np.array([self.outputs(t, (), ()) for t in times.tolist()]).T
+        sample = evaluate(times)
+        return np.concatenate([np.asarray(sample.r).reshape(len(times), -1).T,
+                               np.asarray(sample.dr).reshape(len(times), -1).T,
+                               np.asarray(sample.ddr).reshape(len(times), -1).T])

@@ -13,7 +13,7 @@ from fmi_pd.build.builder import (
     model_source_dir,
     resolve_fmu,
 )
-from fmi_pd.build.compiler import find_compiler
+from fmi_pd.compiler import find_compiler
 from fmi_pd.build.declaration import ModelDeclaration, Variable, load_declaration
 
 __all__ = [

@@ -22,7 +22,7 @@ from fmpy import sharedLibraryExtension
 from lxml import etree
 
 from fmi_pd.build.c_tables import variables_header, variables_source
-from fmi_pd.build.compiler import compile_shared_library
+from fmi_pd.compiler import cache_dir, compile_shared_library
 from fmi_pd.build.declaration import load_declaration
 from fmi_pd.build.model_description_fmi2 import SOURCE_FILES, model_description_xml
 from fmi_pd.build.model_description_fmi3 import (
@@ -199,15 +199,6 @@ def build_fmu(model: str | Path, out_dir: str | Path = "fmus", force: bool = Fal
             if os.path.exists(partial):
                 os.remove(partial)
     return target
-
-
-def cache_dir() -> Path:
-    """Where plants are built on demand: ``$FMI_PD_CACHE``, else the user cache folder."""
-    env = os.environ.get("FMI_PD_CACHE")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "fmi-pd" / "fmus"
 
 
 def builtin_fmu(name: str) -> Path:

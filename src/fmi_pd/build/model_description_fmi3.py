@@ -12,7 +12,7 @@ from lxml import etree
 
 from fmi_pd import __version__
 from fmi_pd.errors import InputError
-from fmi_pd.build.compiler import CFLAGS
+from fmi_pd.compiler import CFLAGS
 from fmi_pd.build.declaration import SOLVER_STEP, ModelDeclaration, Variable
 from fmi_pd.build.model_description_fmi2 import add_common_sections
 

@@ -157,10 +157,13 @@ def _block(name: str, table: Mapping[str, Any], scenario: Scenario,
             raise InputError(f"{where}: 'expr' must be an expression of t or a list of them")
         exprs = [parse_expression(text) for text in texts]
         names = kwargs.pop("names", ["y"] if len(exprs) == 1 else [f"y{i + 1}" for i in range(len(exprs))])
-        single = len(exprs) == 1
-        function = (lambda t: float(exprs[0](t=t))) if single else \
-            (lambda t: [float(e(t=t)) for e in exprs])
-        return _construct(where, Expression, {"function": function, "names": names, **kwargs})
+
+        def function(t):  # numpy expressions: t a time or an array of times
+            return np.stack([np.broadcast_to(np.asarray(e(t=t), dtype=float), np.shape(t))
+                             for e in exprs])
+
+        return _construct(where, Expression, {"function": function, "names": names,
+                                              "vectorized": True, **kwargs})
     if kind not in BLOCK_TYPES:
         raise InputError(f"{where}: unknown type {kind!r} (known: FMU, "
                          f"{', '.join(sorted(BLOCK_TYPES))})")

@@ -6,26 +6,36 @@ number of continuous states the master integrates for it, and :meth:`Block.runne
 makes the object that drives it through one run (:mod:`fmi_pd.sim.runners`). The master
 (:mod:`fmi_pd.sim.stepper`) talks to runners only, never asks what kind a block is.
 
-A Python block has at most three callbacks,
-all with the signature ``(t, x, u)``: the time, the block's state (the sequence of floats
-:meth:`Block.initial_state` started) and its inputs (floats in the order of
-:attr:`Block.input_names`)::
+A run advances ``N`` parameter points in lockstep (a batch; a single run is ``N = 1``), so a
+Python block computes on arrays with the batch axis last: every input, state and output is a
+numpy array of shape ``(N,)``, one value per point. A block has at most three callbacks, all
+with the signature ``(t, x, u)``: the time (a float, the same for every point), the block's
+states ``x`` (a sequence of ``(N,)`` arrays, started by :meth:`Block.initial_state`) and its
+inputs ``u`` (a sequence of ``(N,)`` arrays in the order of :attr:`Block.input_names`)::
 
     outputs(t, x, u)      -> y         every block
     derivatives(t, x, u)  -> dx/dt     continuous blocks with states (integrated by the master)
     update(t, x, u)       -> x_next    sampled blocks with states (at each sample hit)
+
+Each returns one value per output (or state): an ``(N,)`` array, or a number for every point;
+a ``(k, N)`` array is the fastest. Written with numpy's elementwise arithmetic, a block reads
+like its equation and serves every batch size; it must compute each point from that point's
+values only, so that a point's result does not depend on the batch it runs in.
 
 A block is *continuous* (``sample_time=None``: evaluated at every master step, and at every
 stage of the master's integrator when something integrated depends on it) or *sampled*
 (``sample_time=T``, an integer multiple of the master step: evaluated at ``t0 + k T`` only,
 outputs held in between). Its states are continuous states in the first case, discrete
 states in the second. ``feedthrough`` says which inputs ``outputs`` reads (``True``: all,
-``False``: none, or a set of input names); the master orders blocks by it.
+``False``: none, or a set of input names); the master orders blocks by it. A block whose
+outputs depend on time only (:attr:`Block.time_only`: no inputs, no states) is evaluated on
+whole chunks of the time grid at once by :meth:`Block.outputs_at`.
 
 Example
 -------
 A first-order lag ``tau dx/dt = u - x``, ``y = x``:
 
+>>> import numpy as np
 >>> class Lag(Block):
 ...     def __init__(self, tau):
 ...         super().__init__(["u"], ["y"], feedthrough=False)
@@ -36,24 +46,28 @@ A first-order lag ``tau dx/dt = u - x``, ``y = x``:
 ...         return (x[0],)
 ...     def derivatives(self, t, x, u):
 ...         return ((u[0] - x[0]) / self.tau,)
->>> Lag(0.1).outputs(0.0, (2.0,), (1.0,))
-(2.0,)
+>>> Lag(0.1).derivatives(0.0, (np.array([2.0, 0.0]),), (np.array([1.0, 1.0]),))
+(array([-10.,  10.]),)
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Callable, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
+
+import numpy as np
 
 from fmi_pd.errors import InputError
+from fmi_pd.sim.runners import PythonRunner, TimeTableRunner
 
 if TYPE_CHECKING:  # pragma: no cover
     from fmi_pd.sim.runners import Runner
     from fmi_pd.sim.stepper import Stepper
 
-__all__ = ["Block", "FunctionBlock", "Floats", "vector_names", "check_name"]
+__all__ = ["Block", "FunctionBlock", "Signals", "vector_names", "check_name"]
 
-#: The type of ``x``, ``u`` and the returned values of the callbacks.
-Floats = Sequence[float]
+#: The type of ``x``, ``u`` and the returned values of the callbacks: one ``(N,)`` array (or
+#: a number) per port or state.
+Signals = Sequence[Any]
 
 
 def vector_names(base: str, m: int) -> list[str]:
@@ -100,6 +114,9 @@ class Block:
 
     #: Whether every input must be connected (an FMU's unconnected inputs keep their start).
     inputs_required: bool = True
+    #: Whether the outputs depend on time only (no inputs, no states): then the master calls
+    #: :meth:`outputs_at` on chunks of the time grid instead of :meth:`outputs` at each step.
+    time_only: bool = False
 
     def __init__(self, input_names: Iterable[str] = (), output_names: Iterable[str] = (), *,
                  sample_time: float | None = None,
@@ -122,8 +139,8 @@ class Block:
                              f"{sorted(unknown)}")
         return frozenset(self.feedthrough)
 
-    def initial_state(self) -> Floats:
-        """The initial state ``x(t0)`` (empty: no states)."""
+    def initial_state(self) -> Sequence[float]:
+        """The initial state ``x(t0)``, the same for every point (empty: no states)."""
         return ()
 
     def continuous_states(self) -> int:
@@ -138,21 +155,22 @@ class Block:
 
     def runner(self, stepper: Stepper, name: str, k: int | None,
                states: tuple[int, int] | None) -> Runner:
-        """What drives this block through one run (:class:`~fmi_pd.sim.runners.PythonRunner`).
+        """What drives this block through one run (:class:`~fmi_pd.sim.runners.PythonRunner`,
+        or :class:`~fmi_pd.sim.runners.TimeTableRunner` for a :attr:`time_only` block).
 
         Parameters
         ----------
         stepper : Stepper
-            The run: its signal vector, state vector and slots.
+            The run: its signal matrix, state matrix and slots.
         name : str
             The block's name in the loop.
         k : int or None
             The sample period in master steps (None: every step).
         states : (int, int) or None
-            The block's slice of the state vector (None: no continuous states).
+            The block's rows of the state matrix (None: no continuous states).
         """
-        from fmi_pd.sim.runners import PythonRunner
-
+        if self.time_only and k is None:
+            return TimeTableRunner(stepper, name, self)
         return PythonRunner(stepper, name, self, k, states)
 
     def close(self) -> None:
@@ -165,15 +183,19 @@ class Block:
         Reset anything a run changes (a random generator, say) and check the grid.
         """
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
-        """The outputs ``y(t)`` from the state ``x`` and the inputs ``u``."""
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
+        """The outputs ``y(t)`` from the states ``x`` and the inputs ``u``."""
         raise NotImplementedError(f"{type(self).__name__}.outputs")
 
-    def derivatives(self, t: float, x: Floats, u: Floats) -> Floats:
+    def outputs_at(self, times: np.ndarray) -> np.ndarray:
+        """A :attr:`time_only` block's outputs at every time of `times`: ``(k, len(times))``."""
+        raise NotImplementedError(f"{type(self).__name__}.outputs_at")
+
+    def derivatives(self, t: float, x: Signals, u: Signals) -> Signals:
         """``dx/dt`` of a continuous block's states."""
         raise NotImplementedError(f"{type(self).__name__} has states but no derivatives()")
 
-    def update(self, t: float, x: Floats, u: Floats) -> Floats:
+    def update(self, t: float, x: Signals, u: Signals) -> Signals:
         """A sampled block's state at its next sample hit (default: unchanged)."""
         return x
 
@@ -189,8 +211,9 @@ class FunctionBlock(Block):
     Parameters
     ----------
     function : callable
-        ``function(t, u)`` with ``u`` the inputs (a tuple of floats), returning the outputs
-        (a sequence of floats; a single float is accepted for one output).
+        ``function(t, u)`` with ``u`` the inputs (a sequence of ``(N,)`` arrays), returning
+        the outputs (a sequence of ``(N,)`` arrays or numbers; a single one is accepted for
+        one output).
     input_names, output_names : sequence of str
     sample_time, feedthrough
         As for :class:`Block`.
@@ -201,7 +224,7 @@ class FunctionBlock(Block):
     (3.0,)
     """
 
-    def __init__(self, function: Callable[[float, Floats], float | Floats],
+    def __init__(self, function: Callable[[float, Signals], Any],
                  input_names: Iterable[str], output_names: Iterable[str], *,
                  sample_time: float | None = None,
                  feedthrough: bool | Iterable[str] = True) -> None:
@@ -209,6 +232,8 @@ class FunctionBlock(Block):
                          feedthrough=feedthrough)
         self.function = function
 
-    def outputs(self, t: float, x: Floats, u: Floats) -> Floats:
+    def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         y = self.function(t, u)
-        return (float(y),) if len(self.output_names) == 1 and not hasattr(y, "__len__") else y
+        if len(self.output_names) == 1 and not isinstance(y, (tuple, list)):
+            return (y,)  # one output: the function gave its value (an array or a number)
+        return y

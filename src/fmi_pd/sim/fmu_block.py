@@ -10,8 +10,8 @@ sources when they feed through (a static map such as ``BJTBias``).
 Optionally the block also outputs a Jacobian of some of its variables with respect to others,
 from ``fmi2GetDirectionalDerivative`` (e.g. the ``J`` of eq. 56 for the scheme of Figure 5).
 
-The block is driven by its :class:`FMURunner`, which calls the FMU's C functions directly on
-buffers prepared once (the master's per-step path).
+The block is driven by its :class:`FMURunner`: one instance per point of the run, all of them
+driven by one call per phase into the batch loop (:mod:`fmi_pd.fmi.batch`).
 """
 
 from __future__ import annotations
@@ -22,10 +22,11 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 
-from fmi_pd.errors import FMUError, InputError
+from fmi_pd.errors import InputError
 from fmi_pd.fmi import (
     FMUBinaryBase,
     FMUInstanceBase,
+    TerminateRequested,
     handle_event,
     initialize,
     is_real_scalar,
@@ -33,6 +34,18 @@ from fmi_pd.fmi import (
     open_fmu,
     read_description,
     state_names,
+)
+from fmi_pd.fmi.batch import (
+    COMPLETED_STEP,
+    DO_STEP,
+    ENDED,
+    GET_DERIVATIVES,
+    GET_OUTPUTS,
+    RUNNING,
+    SET_INPUTS,
+    SET_STATES,
+    SET_TIME,
+    InstanceBatch,
 )
 from fmi_pd.sim.block import Block
 from fmi_pd.sim.runners import Runner
@@ -225,11 +238,14 @@ class FMUBlock(Block):
 
 
 class FMURunner(Runner):
-    """Drives one FMU instance: outputs into the signal vector, inputs from it, steps.
+    """Drives the FMU's instances, one per point, through the batch loop.
 
-    Every call goes straight to the FMU's C function on buffers prepared here (the value
-    buffers write into the master's signal and state vectors), and every error is tagged
-    with the block's name.
+    Each phase of a step is one call into :class:`~fmi_pd.fmi.batch.InstanceBatch` for all
+    the points: it reads the inputs from the stepper's signal rows, writes the outputs into
+    them and, for Model Exchange, reads the states from and writes the derivatives into the
+    stepper's state and slope matrices. A point whose instance fails (or ends the
+    simulation) is reported to the stepper, which stops it everywhere; every error of the
+    block is tagged with its name.
     """
 
     def __init__(self, run: Stepper, name: str, block: FMUBlock, k: int | None,
@@ -238,167 +254,173 @@ class FMURunner(Runner):
         self.run, self.block = run, block
         self.me = block.kind == "ME"
         self.model_exchange, self.co_simulation = self.me, not self.me
+        loop = run.loop
+        if self.me and block.n_event_indicators:
+            raise self.failed(InputError(f"{block.fmu.name}: has state events (event "
+                                         f"indicators); the fixed-step master does not locate "
+                                         f"events"))
+        n = run.n_points
+        names = [name] if n == 1 else [f"{name}[{i}]" for i in range(n)]
+        starts = [{**block.start_values, **run.start_values(name, i)} for i in range(n)]
         try:
-            self.instance: FMUInstanceBase = block.instantiate(name, run.t0)
+            self.batch = InstanceBatch(block.binary, block.kind, names, run.t0, starts,
+                                       block.logging_on)
         except Exception as exc:
             raise self.failed(exc) from exc
-        loop = run.loop
+        if self.me:
+            for i, info in enumerate(self.batch.infos):
+                if info is not None and info.nextEventTimeDefined:
+                    self.batch.stop(i, f"{block.fmu.name}: has time events; the fixed-step "
+                                       f"master does not handle them")
+        self.instances = self.batch.instances
         lo = run.slot[(name, block.output_names[0])] if block.output_names else 1
-        self.outputs = self.instance.real_values(block.variable_outputs, run.values, lo)
+        self.batch.bind_outputs(block.variable_outputs, run.values, lo)
         self.connected = [p for p in block.input_names if (name, p) in loop.sources]
-        self.inputs = self.instance.real_values(self.connected)
-        self.inputs.array[:] = np.nan  # so that the first _set_inputs sets every value
-        self.pairs = [(j, run.slot[loop.sources[(name, p)]]) for j, p in enumerate(self.connected)]
+        slots = [run.slot[loop.sources[(name, p)]] for p in self.connected]
+        if slots and slots == list(range(slots[0], slots[0] + len(slots))):
+            self.gather = None  # the sources are consecutive rows: the loop reads them there
+            self.batch.bind_inputs(self.connected, run.values, slots[0])
+        else:
+            self.gather = np.asarray(slots, dtype=np.intp)
+            self.u = np.zeros((len(slots), n))
+            self.batch.bind_inputs(self.connected, self.u)
         # Inputs are set before reading outputs when some feed through, and always for an ME
         # FMU without states (a function block: nothing else would set them).
         self.feeds_through = bool(block.feedthrough_inputs() & set(self.connected)) or (
             self.me and states is None)
         self.inputs_change_at_stages = False
         self.step = (k or 1) * run.h
-        # Which block is in the FMU's code right now, for a reader of the run's file when
-        # this process dies in it (one store per call).
-        self.active, self.index = run.active, run.block_index[name]
         self.jacobian: tuple[Any, ...] | None = None
         if block.jacobian is not None:
             of, wrt = block.jacobian
-            self.jacobian = (self.instance.real_values(of), self.instance.real_values(wrt),
-                             (ctypes.c_double * len(wrt))(), (ctypes.c_double * len(of))(),
-                             lo + len(block.variable_outputs))
-        # The per-step methods, chosen once (the common case, a plant stepped at every step
-        # whose outputs do not feed through, needs no checks).
-        self.get_outputs = self.outputs.get
-        if self.k is None and not self.feeds_through and self.jacobian is None:
-            self.evaluate = self._evaluate_plain
-        if self.k is None:
-            self.set_inputs = self._set_inputs_every_step
-            self.advance = self._advance_every_step
+            self.jacobian = [(inst.real_values(of), inst.real_values(wrt),
+                              (ctypes.c_double * len(wrt))(), (ctypes.c_double * len(of))())
+                             for inst in self.instances]
+            self.jacobian_rows = lo + len(block.variable_outputs)
         if states is not None:
-            offset = _DOUBLE * states[0]
-            self.state_ptr = ctypes.c_void_p(ctypes.addressof(run.state) + offset)
-            self.slope_ptrs = [ctypes.c_void_p(ctypes.addressof(k) + offset)
-                               for k in run.slopes]
+            self.batch.bind_states(states[1] - states[0], run.state, states[0])
+            self.batch.bind_derivatives(run.slopes[0], states[0])
+        # The flags of each phase's call.
+        read = GET_OUTPUTS | (SET_INPUTS if self.feeds_through else 0)
+        self._evaluate_flags = read
+        self._stage_flags = SET_TIME | (SET_STATES if states is not None else 0)
+        self._step_flags = DO_STEP
+        # Which block is in the FMU's code right now, for a reader of the run's file when
+        # this process dies in it (one store per call).
+        self.active, self.index = run.active, run.block_index[name]
+
+    def _call(self, flags: int, t: float, h: float = 0.0) -> None:
+        """One batch call; the points whose instance stopped in it stop in the stepper."""
+        self.active.value = self.index
+        if self.gather is not None and flags & SET_INPUTS:
+            np.take(self.run.values, self.gather, axis=0, out=self.u)
+        if self.batch.call(flags, t, h):
+            self._report(t)
+
+    def _report(self, t: float) -> None:
+        batch = self.batch
+        stopped = [i for i in np.flatnonzero(batch.status != RUNNING) if self.run.alive[i]]
+        if stopped:
+            self.run.stop_points(stopped, self.name, t, [batch.failure(i) for i in stopped],
+                                 [batch.status[i] == ENDED for i in stopped])
+
+    def stop_point(self, i: int, why: str) -> None:
+        self.batch.stop(i, why, ENDED)
 
     def read_initial_state(self) -> None:
-        """Copy the FMU's continuous states into the master's state vector."""
-        if self.states is not None:
-            try:
-                self.run.state[self.states[0]:self.states[1]] = \
-                    self.instance.get_continuous_states().tolist()
-            except Exception as exc:
-                raise self.failed(exc) from exc
+        """Copy the FMU's continuous states into the master's state matrix."""
+        if self.states is None:
+            return
+        a, b = self.states
+        for i, instance in enumerate(self.instances):
+            if self.batch.status[i] == RUNNING:
+                try:
+                    self.run.state[a:b, i] = instance.get_continuous_states()
+                except Exception as exc:
+                    self.batch.stop(i, str(exc))
+        self._report(self.run.t0)
 
     # -- the steps ------------------------------------------------------------------------
     def begin_step(self, n: int, t: float) -> None:
         """ME: time and states at t_n; after an accepted step, completedIntegratorStep."""
-        instance = self.instance
-        self.active.value = self.index
         try:
-            instance.set_time(t)
-            if self.states is not None:
-                instance.set_continuous_states(self.state_ptr)
-            if n > 0:
-                enter_event_mode, terminate = instance.completed_integrator_step()
-                if terminate:
-                    raise FMUError(f"FMU '{self.name}' asked to terminate the simulation")
-                if enter_event_mode and handle_event(instance):
-                    self.read_initial_state()
+            self._call(self._stage_flags | (COMPLETED_STEP if n > 0 else 0), t)
+            if n > 0 and self.batch.events.any():
+                self._events(t)
         except Exception as exc:
             raise self.failed(exc) from exc
 
+    def _events(self, t: float) -> None:
+        """The instances that asked for event mode: their event iteration, in Python."""
+        for i in np.flatnonzero(self.batch.events):
+            instance = self.instances[i]
+            try:
+                if handle_event(instance) and self.states is not None:
+                    a, b = self.states
+                    self.run.state[a:b, i] = instance.get_continuous_states()
+            except Exception as exc:
+                self.batch.stop(i, str(exc), ENDED if isinstance(exc, TerminateRequested)
+                                else 3)
+        self._report(t)
+
     def begin_stage(self, t: float) -> None:
         """ME: time and states of an integrator stage."""
-        self.active.value = self.index
         try:
-            self.instance.set_time(t)
-            if self.states is not None:
-                self.instance.set_continuous_states(self.state_ptr)
+            self._call(self._stage_flags, t)
         except Exception as exc:
             raise self.failed(exc) from exc
 
     def evaluate(self, n: int, t: float) -> None:
-        """Outputs into the signal vector (after the inputs, if some feed through)."""
+        """Outputs into the signal rows (after the inputs, if some feed through)."""
         if self.k is not None and n % self.k:
             return
-        self.active.value = self.index
         try:
-            if self.feeds_through:
-                self._set_inputs()
-            self.outputs.get()
+            self._call(self._evaluate_flags, t)
             if self.jacobian is not None:
                 self._jacobian()
         except Exception as exc:
             raise self.failed(exc) from exc
 
-    def _evaluate_plain(self, n: int, t: float) -> None:
-        self.active.value = self.index
-        try:
-            self.get_outputs()
-        except Exception as exc:
-            raise self.failed(exc) from exc
-
-    def _set_inputs(self) -> None:
-        """Set the connected inputs, when one of them changed."""
-        values, current, changed = self.run.values, self.inputs.values, False
-        for j, slot in self.pairs:
-            value = values[slot]
-            if current[j] != value:
-                current[j] = value
-                changed = True
-        if changed:
-            self.inputs.set()
-
-    def _set_inputs_every_step(self, n: int) -> None:
-        # the body of _set_inputs, inline: this is called at every step
-        self.active.value = self.index
-        values, current, changed = self.run.values, self.inputs.values, False
-        for j, slot in self.pairs:
-            value = values[slot]
-            if current[j] != value:
-                current[j] = value
-                changed = True
-        if changed:
-            try:
-                self.inputs.set()
-            except Exception as exc:
-                raise self.failed(exc) from exc
-
     def derivatives(self, t: float, row: int) -> None:
         """ME: the inputs (at t_n, or at a stage when stage blocks feed them), derivatives."""
-        self.active.value = self.index
         try:
-            if row == 0 or self.inputs_change_at_stages:
-                self._set_inputs()
-            self.instance.get_derivatives(self.slope_ptrs[row])
+            self.batch.bind_derivatives(self.run.slopes[row], self.states[0])
+            inputs = SET_INPUTS if row == 0 or self.inputs_change_at_stages else 0
+            self._call(inputs | GET_DERIVATIVES, t)
         except Exception as exc:
             raise self.failed(exc) from exc
 
     def set_inputs(self, n: int) -> None:
-        """CS, at its sample hits: the inputs computed at t_n."""
+        """CS, at its sample hits: the inputs computed at t_n (before the integrator's stages
+        overwrite the stage blocks' rows)."""
         if self.k is None or n % self.k == 0:
-            self._set_inputs_every_step(n)
+            try:
+                self._call(SET_INPUTS, self.run.t0 + n * self.run.h)
+            except Exception as exc:
+                raise self.failed(exc) from exc
 
     def advance(self, n: int, t: float) -> None:
         """CS, at its sample hits: ``doStep(t_n, T)``."""
         if self.k is None or n % self.k == 0:
-            self._advance_every_step(n, t)
-
-    def _advance_every_step(self, n: int, t: float) -> None:
-        self.active.value = self.index
-        try:
-            self.instance.do_step(t, self.step)
-        except Exception as exc:
-            raise self.failed(exc) from exc
+            try:
+                self._call(self._step_flags, t, self.step)
+            except Exception as exc:
+                raise self.failed(exc) from exc
 
     def _jacobian(self) -> None:
-        of, wrt, seed, column, lo = self.jacobian
-        values, m = self.run.values, wrt.n
-        for j in range(m):
-            seed[j] = 1.0
-            self.instance.directional_derivative(of, wrt, seed, column)
-            seed[j] = 0.0
-            for i in range(of.n):
-                values[lo + i * m + j] = column[i]
+        """The Jacobian outputs of every running point, by directional derivatives."""
+        values, lo = self.run.values, self.jacobian_rows
+        for i, (of, wrt, seed, column) in enumerate(self.jacobian):
+            if self.batch.status[i] != RUNNING:
+                continue
+            m = wrt.n
+            for j in range(m):
+                seed[j] = 1.0
+                self.instances[i].directional_derivative(of, wrt, seed, column)
+                seed[j] = 0.0
+                for r in range(of.n):
+                    values[lo + r * m + j, i] = column[r]
 
     def free(self) -> None:
-        """Free the FMU instance."""
-        self.instance.free()
+        """Free the FMU instances."""
+        self.batch.free()

@@ -65,17 +65,37 @@ The AGV of Appendix A with the PD law of eq. 18 (``u = 3 (50 e + 10 de)``):
 from __future__ import annotations
 
 import math
-from typing import Iterable, Mapping, Sequence, Union
+from dataclasses import dataclass
+from typing import Callable, Iterable, Mapping, Sequence, Union
 
 import numpy as np
 
 from fmi_pd.errors import InputError
 from fmi_pd.sim.block import Block, check_name
-from fmi_pd.sim.stepper import INTEGRATORS, Stepper, steps
+from fmi_pd.sim.stepper import INTEGRATORS, Stepper, Stop, steps
 
-__all__ = ["Loop", "AlgebraicLoopError", "INTEGRATORS"]
+__all__ = ["Loop", "AlgebraicLoopError", "BatchRun", "INTEGRATORS"]
 
 Ports = Union[str, Sequence[str]]
+
+
+@dataclass(frozen=True)
+class BatchRun:
+    """What :meth:`Loop.run_batch` returns.
+
+    Attributes
+    ----------
+    stops : dict
+        Point index -> :class:`~fmi_pd.sim.stepper.Stop` for the points that stopped early.
+    results : list of numpy.ndarray or None
+        Each point's result (its valid rows), unless the rows went to a consumer.
+    rows : int
+        Rows the run recorded (the grid points reached).
+    """
+
+    stops: dict[int, Stop]
+    results: list[np.ndarray] | None
+    rows: int
 
 
 class AlgebraicLoopError(InputError):
@@ -272,6 +292,59 @@ class Loop:
         run = Stepper(self, n_steps, record_to)
         try:
             return run.simulate()
+        finally:
+            run.free()
+
+    def run_batch(self, stop_time: float, points: int,
+                  starts: Mapping[str, Sequence[Mapping[str, float]]] | None = None,
+                  columns: Sequence[str] | None = None,
+                  consumer: Callable[[np.ndarray], None] | None = None) -> BatchRun:
+        """Simulate `points` points in lockstep (one FMU instance per point and FMU block).
+
+        Parameters
+        ----------
+        stop_time : float
+        points : int
+            The batch size ``N``.
+        starts : mapping, optional
+            ``{block: [start values of each point]}``: what differs between the points (the
+            parameters of an FMU block, say).
+        columns : sequence of str, optional
+            Record only these signals (names of :meth:`signal_names`).
+        consumer : callable, optional
+            ``consumer(rows)`` with the recorded rows chunk by chunk, each ``(r, k, N)``
+            (``(r, k)`` for one point), instead of keeping them.
+
+        Returns
+        -------
+        BatchRun
+            The points that stopped early (and why), and, without a consumer, every point's
+            result.
+
+        Raises
+        ------
+        SimulationError
+            When a Python block fails (its code is the same for every point); an FMU that
+            fails stops only its point.
+        """
+        n_steps = steps(float(stop_time) - self.start_time, self.step, "stop_time - start_time",
+                        minimum=0)
+        names = self.signal_names()
+        indices = None
+        if columns is not None:
+            unknown = [c for c in columns if c not in names]
+            if unknown:
+                raise InputError(f"columns: no signal {unknown[0]!r}")
+            indices = [names.index(c) for c in columns]
+        run = Stepper(self, n_steps, points=points, starts=starts, columns=indices,
+                      consumer=consumer)
+        try:
+            run.step_loop()
+            results = None
+            if consumer is None:
+                results = [run.recorder.result(i, run.stops[i].rows if i in run.stops else None)
+                           for i in range(points)]
+            return BatchRun(dict(run.stops), results, run.recorder.n)
         finally:
             run.free()
 

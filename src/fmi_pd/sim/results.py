@@ -19,14 +19,15 @@ import json
 import mmap
 import struct
 from os import PathLike
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
 from fmi_pd.errors import FmiPdError
 from fmi_pd.files import atomic_write
 
-__all__ = ["Recorder", "SimulationError", "result_dtype", "read_rows", "write_csv", "read_csv"]
+__all__ = ["Recorder", "SimulationError", "RunEnded", "result_dtype", "read_rows", "write_csv",
+           "read_csv"]
 
 # The header of a file of rows: magic, rows written, active block, length of the JSON names.
 _HEADER = struct.Struct("<qqqq")
@@ -43,8 +44,9 @@ def result_dtype(names: Sequence[str]) -> np.dtype:
 
 
 class Recorder:
-    """The rows of a run, stored in chunks as they come: in memory, or in a file that another
-    process reads while the run goes on or after it died (the rows completed so far).
+    """The rows of a run, stored in chunks as they come: in memory, in a file that another
+    process reads while the run goes on or after it died (the rows completed so far), or
+    handed chunk by chunk to a consumer (a batch of many points keeps only what it reduces).
 
     Nothing is allocated for the whole run up front: a chunk of :attr:`chunk_rows` rows is
     made when the first of its rows comes.
@@ -56,10 +58,19 @@ class Recorder:
     n_rows : int
         Rows the run will have (the grid points), for the size of the chunks.
     path : path-like, optional
-        Store the rows in this file (made or emptied), readable with :func:`read_rows`.
+        Store the rows in this file (made or emptied), readable with :func:`read_rows`
+        (a single point only).
     blocks : sequence of str
         The names of the loop's blocks (written to the file, so that a reader can name the
         block :attr:`active` points at).
+    points : int
+        The batch size ``N``: with more than one point, a row holds every point's values of
+        the recorded columns, shape ``(k, N)``.
+    columns : sequence of int, optional
+        Record only these columns (indices into `names`; all by default).
+    consumer : callable, optional
+        ``consumer(rows)`` with each full chunk (``(r, k, N)``, or ``(r, k)`` for one point)
+        and, at :meth:`finish`, the last partial one; the chunk's memory is then reused.
 
     Attributes
     ----------
@@ -73,16 +84,24 @@ class Recorder:
     CHUNK_ROWS = 8192
 
     def __init__(self, names: Sequence[str], n_rows: int, path: str | PathLike | None = None,
-                 blocks: Sequence[str] = ()) -> None:
+                 blocks: Sequence[str] = (), points: int = 1,
+                 columns: Sequence[int] | None = None,
+                 consumer: Callable[[np.ndarray], None] | None = None) -> None:
         self.names = tuple(names)
         self.dtype = result_dtype(self.names)
-        self.n_columns = len(self.names)
+        self.columns = None if columns is None else list(columns)
+        self.n_columns = len(self.names) if columns is None else len(self.columns)
+        self.points, self.consumer = int(points), consumer
+        self.row_shape = (self.n_columns,) if self.points == 1 else (self.n_columns, self.points)
         self.chunk_rows = max(1, min(self.CHUNK_ROWS, int(n_rows)))
         self._chunks: list[np.ndarray] = []
+        self._handed = 0  # rows given to the consumer
         self._file = None
         if path is None:
             self.counter, self.active = ctypes.c_int64(0), ctypes.c_int64(-1)
             return
+        if self.points != 1 or columns is not None or consumer is not None:
+            raise ValueError("a recorder file holds every column of a single point")
         header = json.dumps({"columns": list(self.names), "blocks": list(blocks)}).encode()
         self._offset = _HEADER.size + ((len(header) + 7) // 8) * 8
         self._file = open(path, "w+b")
@@ -99,9 +118,17 @@ class Recorder:
         return self.counter.value
 
     def chunk(self, index: int) -> np.ndarray:
-        """Chunk `index` (rows ``index * chunk_rows`` on), made on first use."""
+        """Chunk `index` (rows ``index * chunk_rows`` on), made on first use (with a
+        consumer: the previous chunk is handed over and its memory reused)."""
+        shape = (self.chunk_rows, *self.row_shape)
+        if self.consumer is not None:
+            if not self._chunks:
+                self._chunks.append(np.full(shape, np.nan))
+            elif index * self.chunk_rows > self._handed:
+                self.consumer(self._chunks[0])
+                self._handed += self.chunk_rows
+            return self._chunks[0]
         while len(self._chunks) <= index:
-            shape = (self.chunk_rows, self.n_columns)
             if self._file is None:
                 self._chunks.append(np.full(shape, np.nan))
             else:
@@ -110,12 +137,22 @@ class Recorder:
                 self._chunks.append(np.memmap(self._file, np.float64, "r+", offset, shape))
         return self._chunks[index]
 
-    def result(self) -> np.ndarray:
-        """The :attr:`n` rows written so far as a structured array (a copy)."""
-        n = self.n
-        rows = np.concatenate(self._chunks)[:n] if self._chunks else \
-            np.empty((0, self.n_columns))
-        return np.ascontiguousarray(rows).view(self.dtype).reshape(n).copy()
+    def finish(self) -> None:
+        """Hand the consumer the rows it has not had yet."""
+        if self.consumer is not None and self._chunks and self.n > self._handed:
+            self.consumer(self._chunks[0][: self.n - self._handed])
+            self._handed = self.n
+
+    def result(self, point: int = 0, rows: int | None = None) -> np.ndarray:
+        """The first `rows` (default: all written) of `point` as a structured array (a copy)."""
+        if self.consumer is not None:
+            raise ValueError("a recorder with a consumer keeps no rows")
+        n = self.n if rows is None else min(rows, self.n)
+        data = np.concatenate(self._chunks)[:n] if self._chunks else \
+            np.empty((0, *self.row_shape))
+        if self.points > 1:
+            data = data[:, :, point]
+        return np.ascontiguousarray(data).view(self.dtype).reshape(n).copy()
 
     def close(self) -> None:
         """Release the file (the rows stay in it; the maps go with the last reference)."""
@@ -123,7 +160,6 @@ class Recorder:
             self._chunks.clear()
             self._file.close()
             self._file = None
-
 
 def read_rows(path: str | PathLike) -> tuple[np.ndarray, str | None]:
     """The completed rows a :class:`Recorder` wrote to `path` (even if its process died),
@@ -167,6 +203,11 @@ class SimulationError(FmiPdError):
     def __init__(self, message: str, result: np.ndarray, time: float, block: str) -> None:
         super().__init__(message)
         self.result, self.time, self.block = result, time, block
+
+
+class RunEnded(SimulationError):
+    """An FMU ended the simulation itself (``terminateSimulation``) before the stop time: not
+    a failure; :attr:`result` holds every row up to that time."""
 
 
 def write_csv(result: np.ndarray, path: str | PathLike) -> None:

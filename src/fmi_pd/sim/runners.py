@@ -3,6 +3,8 @@
 The stepper (:mod:`fmi_pd.sim.stepper`) calls a runner's methods at the phases of a step
 (see :mod:`fmi_pd.sim.loop`); which phases a runner takes part in, it says itself
 (:attr:`Runner.model_exchange`, :attr:`Runner.co_simulation`, :attr:`Runner.updates`).
+A run holds ``N`` points; the signals are the rows of the stepper's matrix
+:attr:`~fmi_pd.sim.stepper.Stepper.values` (one row per signal, one column per point).
 
 A runner tags every error it catches with its block's name (:class:`BlockError`), so the
 stepper knows where a run failed without looking at the traceback (libcosim does the same
@@ -11,8 +13,9 @@ with the name of the simulator where a failure was caught).
 
 from __future__ import annotations
 
-from operator import itemgetter
-from typing import TYPE_CHECKING, Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from fmi_pd.errors import FmiPdError, InputError
 
@@ -20,7 +23,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from fmi_pd.sim.block import Block
     from fmi_pd.sim.stepper import Stepper
 
-__all__ = ["Runner", "PythonRunner", "BlockError", "getter"]
+__all__ = ["Runner", "PythonRunner", "TimeTableRunner", "BlockError", "rows_of"]
 
 
 class BlockError(FmiPdError):
@@ -37,14 +40,15 @@ class BlockError(FmiPdError):
         super().__init__(str(cause))
 
 
-def getter(slots: Sequence[int]) -> Callable[[Any], tuple]:
-    """A function of the signal vector returning the values at `slots` as a tuple of floats."""
-    if len(slots) == 0:
-        return lambda values: ()
-    if len(slots) == 1:
-        slot = slots[0]
-        return lambda values: (values[slot],)
-    return itemgetter(*slots)
+def rows_of(values: np.ndarray, slots: list[int]) -> Any:
+    """A function returning rows `slots` of `values` (a view when they are consecutive)."""
+    if not slots:
+        return lambda: ()
+    if slots == list(range(slots[0], slots[0] + len(slots))):
+        view = values[slots[0]:slots[0] + len(slots)]
+        return lambda: view
+    index = np.asarray(slots)
+    return lambda: values[index]
 
 
 class Runner:
@@ -57,7 +61,7 @@ class Runner:
     k : int or None
         Sample period in master steps (None: every step).
     states : (int, int) or None
-        The block's slice of the stepper's state vector.
+        The block's rows of the stepper's state matrix.
     model_exchange : bool
         It takes part in :meth:`begin_step` and :meth:`begin_stage` (its time and states are
         set by the master: an ME FMU).
@@ -78,7 +82,7 @@ class Runner:
 
     # The phases of a step (each runner overrides those it takes part in).
     def read_initial_state(self) -> None:
-        """Copy the block's initial continuous states into the state vector."""
+        """Copy the block's initial continuous states into the state matrix."""
 
     def begin_step(self, n: int, t: float) -> None:
         """ME: the time and states of ``t_n``."""
@@ -87,7 +91,7 @@ class Runner:
         """ME: the time and states of an integrator stage."""
 
     def evaluate(self, n: int, t: float) -> None:
-        """The outputs at ``t`` into the signal vector (``n = -1`` at a stage)."""
+        """The outputs at ``t`` into the signal matrix (``n = -1`` at a stage)."""
 
     def update(self, n: int, t: float) -> None:
         """Sampled blocks with states: the discrete update at a sample hit."""
@@ -96,109 +100,148 @@ class Runner:
         """CS: the inputs computed at ``t_n`` reach the FMU."""
 
     def derivatives(self, t: float, row: int) -> None:
-        """The derivatives of the block's continuous states into slope row `row`."""
+        """The derivatives of the block's continuous states into slope matrix `row`."""
 
     def advance(self, n: int, t: float) -> None:
         """CS: the step from ``t_n``."""
+
+    def stop_point(self, i: int, why: str) -> None:
+        """Point `i` stopped elsewhere: stop driving it (FMU instances)."""
 
     def free(self) -> None:
         """Free what the run allocated (FMU instances)."""
 
 
 class PythonRunner(Runner):
-    """Evaluates one Python :class:`~fmi_pd.sim.block.Block`: gathers its inputs, calls it,
-    writes its outputs."""
+    """Evaluates one Python :class:`~fmi_pd.sim.block.Block` for all the points: gathers its
+    inputs (rows of the signal matrix), calls it, writes its outputs."""
 
     def __init__(self, run: Stepper, name: str, block: Block, k: int | None,
                  states: tuple[int, int] | None) -> None:
         super().__init__(name, k, states)
-        self.run, self.block = run, block
+        self.run, self.block, self.n = run, block, run.n_points
         self.values = run.values
-        self.inputs = getter([run.slot[run.loop.sources[(name, p)]] for p in block.input_names])
+        self.inputs = rows_of(run.values, [run.slot[run.loop.sources[(name, p)]]
+                                           for p in block.input_names])
         self.lo = run.slot[(name, block.output_names[0])] if block.output_names else 0
         self.hi = self.lo + len(block.output_names)
-        x0 = tuple(float(v) for v in block.initial_state())
-        self.updates = bool(x0) and k is not None
+        x0 = np.asarray(block.initial_state(), dtype=float).reshape(-1)
+        self.updates = bool(len(x0)) and k is not None
         if states is not None:
-            run.state[states[0]:states[1]] = x0
-            self.a, self.b = states
-        self.discrete = x0
+            run.state[states[0]:states[1]] = x0[:, None]
+            self.x = run.state[states[0]:states[1]]  # a view: the stepper integrates it
+        self.discrete = np.repeat(x0[:, None], self.n, axis=1)
         self.outputs = block.outputs
-        # The evaluation, chosen once: sampled / with states / source / other.
+        # The evaluation, chosen once: sampled / with states / other.
         if not block.output_names:
             self.evaluate = self._nothing
         elif k is not None:
             self.evaluate = self._evaluate_sampled
         elif states is not None:
             self.evaluate = self._evaluate_states
-        elif not block.input_names:
-            self.evaluate = self._evaluate_source
         else:
             self.evaluate = self._evaluate
 
-    def _write(self, y) -> None:
-        try:
-            self.values[self.lo:self.hi] = y
-        except (TypeError, ValueError):
-            raise InputError(f"{type(self.block).__name__}.outputs returned {y!r}, expected "
-                             f"{self.hi - self.lo} floats") from None
+    def _write(self, y: Any) -> None:
+        """The outputs `y` (a ``(k, N)`` array, or one value per output) into their rows."""
+        rows = self.values[self.lo:self.hi]
+        if type(y) is np.ndarray and y.shape == rows.shape:
+            rows[...] = y
+            return
+        if len(y) != len(rows):
+            raise InputError(f"{type(self.block).__name__}.outputs returned {len(y)} values, "
+                             f"expected {len(rows)}")
+        for row, value in zip(rows, y):
+            row[...] = value
 
     def _nothing(self, n: int, t: float) -> None:
         pass
 
     def _evaluate(self, n: int, t: float) -> None:
         try:
-            y = self.outputs(t, (), self.inputs(self.values))
-            try:
-                self.values[self.lo:self.hi] = y
-            except (TypeError, ValueError):
-                self._write(y)
-        except Exception as exc:
-            raise self.failed(exc) from exc
-
-    def _evaluate_source(self, n: int, t: float) -> None:
-        try:
-            y = self.outputs(t, (), ())
-            try:
-                self.values[self.lo:self.hi] = y
-            except (TypeError, ValueError):
-                self._write(y)
+            self._write(self.outputs(t, (), self.inputs()))
         except Exception as exc:
             raise self.failed(exc) from exc
 
     def _evaluate_states(self, n: int, t: float) -> None:
         try:
-            x = self.run.state[self.a:self.b]
-            self._write(self.outputs(t, x, self.inputs(self.values)))
+            self._write(self.outputs(t, self.x, self.inputs()))
         except Exception as exc:
             raise self.failed(exc) from exc
 
     def _evaluate_sampled(self, n: int, t: float) -> None:
         if n % self.k == 0:  # between hits the outputs hold; sampled blocks skip stages
             try:
-                y = self.outputs(t, self.discrete, self.inputs(self.values))
-                try:
-                    self.values[self.lo:self.hi] = y
-                except (TypeError, ValueError):
-                    self._write(y)
+                self._write(self.outputs(t, self.discrete, self.inputs()))
             except Exception as exc:
                 raise self.failed(exc) from exc
 
     def update(self, n: int, t: float) -> None:
         if n % self.k == 0:
             try:
-                self.discrete = self.block.update(t, self.discrete, self.inputs(self.values))
+                x = self.block.update(t, self.discrete, self.inputs())
+                rows = np.empty_like(self.discrete)
+                for row, value in zip(rows, x):
+                    row[...] = value
+                self.discrete = rows
             except Exception as exc:
                 raise self.failed(exc) from exc
 
     def derivatives(self, t: float, row: int) -> None:
-        run = self.run
         try:
-            dx = self.block.derivatives(t, run.state[self.a:self.b], self.inputs(self.values))
-            try:
-                run.slopes[row][self.a:self.b] = dx
-            except (TypeError, ValueError):
-                raise InputError(f"{type(self.block).__name__}.derivatives returned {dx!r}, "
-                                 f"expected {self.b - self.a} floats") from None
+            dx = self.block.derivatives(t, self.x, self.inputs())
+            slope = self.run.slopes[row][self.states[0]:self.states[1]]
+            if type(dx) is np.ndarray and dx.shape == slope.shape:
+                slope[...] = dx
+            elif len(dx) != len(slope):
+                raise InputError(f"{type(self.block).__name__}.derivatives returned "
+                                 f"{len(dx)} values, expected {len(slope)}")
+            else:
+                for target, value in zip(slope, dx):
+                    target[...] = value
         except Exception as exc:
             raise self.failed(exc) from exc
+
+
+class TimeTableRunner(Runner):
+    """Evaluates a :attr:`~fmi_pd.sim.block.Block.time_only` block on chunks of the time grid.
+
+    Its outputs depend on time only, so they are the same for every point and every run
+    state: :meth:`~fmi_pd.sim.block.Block.outputs_at` computes them for a whole chunk of the
+    half-step grid ``t0 + j h / 2`` (the grid points and the integrator's stages) at once,
+    and each evaluation copies one column into the signal rows.
+    """
+
+    CHUNK = 2048  # grid points per chunk
+
+    def __init__(self, run: Stepper, name: str, block: Block) -> None:
+        super().__init__(name, None, None)
+        self.run, self.block = run, block
+        self.rows = run.values[run.slot[(name, block.output_names[0])]:][
+            :len(block.output_names)] if block.output_names else None
+        self.t0, self.h = run.t0, run.h
+        self.first = 0  # the half-step index of the chunk's first column
+        self.table = np.empty((len(block.output_names), 0))
+        if not block.output_names:
+            self.evaluate = lambda n, t: None
+
+    def _chunk(self, j: int) -> None:
+        self.first = j
+        half = (j + np.arange(2 * self.CHUNK + 1)) * 0.5
+        times = self.t0 + half * self.h
+        table = np.asarray(self.block.outputs_at(times), dtype=float)
+        if table.shape != (len(self.block.output_names), len(times)):
+            raise InputError(f"{type(self.block).__name__}.outputs_at returned shape "
+                             f"{table.shape}, expected {(len(self.block.output_names), len(times))}")
+        self.table = table
+
+    def evaluate(self, n: int, t: float) -> None:
+        j = int(round((t - self.t0) * 2.0 / self.h))
+        column = j - self.first
+        if not 0 <= column < self.table.shape[1]:
+            try:
+                self._chunk(j)
+            except Exception as exc:
+                raise self.failed(exc) from exc
+            column = 0
+        self.rows[:, :] = self.table[:, column:column + 1]

@@ -1,24 +1,31 @@
 """One run of a :class:`~fmi_pd.sim.loop.Loop`: buffers, runners, the step loop, integrators.
 
 The step loop is the timing that :mod:`fmi_pd.sim.loop` documents (phases 1-6 at every
-``t_n = t0 + n h``); the runners (:mod:`fmi_pd.sim.runners`) do the work of each block.
+``t_n = t0 + n h``); the runners (:mod:`fmi_pd.sim.runners`) do the work of each block. A
+run advances ``N`` points in lockstep (a single run is ``N = 1``): every signal is a row of
+the matrix :attr:`Stepper.values` with one column per point, every continuous state a row of
+:attr:`Stepper.state`, and the integrators update the whole matrix at once.
+
+A point stops when one of its FMUs fails or ends the simulation (:meth:`Stepper.stop_points`);
+the others go on. A Python block that raises stops the whole run (its code is the same for
+every point).
 """
 
 from __future__ import annotations
 
-import ctypes
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 
 import numpy as np
 
 from fmi_pd.errors import InputError
-from fmi_pd.sim.results import Recorder, SimulationError
+from fmi_pd.sim.results import Recorder, RunEnded, SimulationError
 from fmi_pd.sim.runners import BlockError, Runner
 
 if TYPE_CHECKING:  # pragma: no cover
     from fmi_pd.sim.loop import Loop
 
-__all__ = ["Stepper", "INTEGRATORS", "steps"]
+__all__ = ["Stepper", "Stop", "INTEGRATORS", "steps"]
 
 #: The fixed-step integrators of continuous states.
 INTEGRATORS = ("rk4", "euler")
@@ -33,18 +40,77 @@ def steps(span: float, h: float, what: str, minimum: int = 1) -> int:
     return int(k)
 
 
+@dataclass(frozen=True)
+class Stop:
+    """Why and when one point of a run stopped before the stop time.
+
+    Attributes
+    ----------
+    block : str
+        The block where it stopped.
+    time : float
+        The communication point of the step in which it stopped.
+    rows : int
+        The point's rows recorded before it stopped (its valid rows).
+    message : str
+    ended : bool
+        The FMU ended the simulation itself (not a failure).
+    """
+
+    block: str
+    time: float
+    rows: int
+    message: str
+    ended: bool = False
+
+    def describe(self) -> str:
+        """The one-line verdict of the point's run."""
+        if self.ended:
+            return (f"the FMU '{self.block}' ended the simulation at t = {self.time:.17g} "
+                    f"({self.message})")
+        return f"run stopped at t = {self.time:.17g} in block '{self.block}': {self.message}"
+
+
 class Stepper:
     """The buffers, FMU instances and per-block runners of one run of a :class:`Loop`.
 
-    The signal vector :attr:`values` (a ctypes array; slot 0 is the time, then each block's
-    outputs, contiguous) is where Python blocks write their outputs and the FMUs' get
-    functions write theirs; a recorded row is a copy of it. The continuous states of all
-    integrated blocks are one vector :attr:`state`; :attr:`slopes` holds the RK4 stages.
+    Parameters
+    ----------
+    loop : Loop
+    n_steps : int
+        Steps of the run (``N + 1`` grid points are recorded).
+    record_to : path, optional
+        Keep the rows of a single point in this file as they come.
+    points : int
+        The batch size: points run in lockstep.
+    starts : mapping, optional
+        ``{block: [start values of point 0, of point 1, ...]}`` for FMU blocks whose points
+        differ (their parameters), on top of the block's own start values.
+    columns, consumer
+        Record only these columns and hand the rows to `consumer` chunk by chunk
+        (:class:`~fmi_pd.sim.results.Recorder`), instead of keeping every row.
+
+    Attributes
+    ----------
+    values : numpy.ndarray
+        ``(signals, N)``: row 0 is the time, then each block's outputs, contiguous; FMU outputs
+        are written into it by the batch loop, Python blocks' by their runners.
+    state, slopes : numpy.ndarray
+        ``(states, N)``: the continuous states of all integrated blocks, and the RK4 stages.
+    stops : dict
+        Point index -> :class:`Stop`, for the points that stopped.
     """
 
-    def __init__(self, loop: Loop, n_steps: int, record_to: str | None = None) -> None:
-        self.loop, self.n_steps = loop, n_steps
+    def __init__(self, loop: Loop, n_steps: int, record_to: str | None = None,
+                 points: int = 1, starts: Mapping[str, Sequence[Mapping[str, float]]] | None = None,
+                 columns: Sequence[int] | None = None,
+                 consumer: Callable[[np.ndarray], None] | None = None) -> None:
+        self.loop, self.n_steps, self.n_points = loop, n_steps, int(points)
         self.t0, self.h = loop.start_time, loop.step
+        self.starts = dict(starts or {})
+        for name, values in self.starts.items():
+            if name not in loop.blocks or len(values) != self.n_points:
+                raise InputError(f"starts: {name!r} needs one set of start values per point")
         order = loop.validate()
         for block in loop.blocks.values():
             block.start(self.t0, self.h)
@@ -54,15 +120,17 @@ class Stepper:
             for port in block.output_names:
                 self.slot[(name, port)] = len(self.slot) + 1
         names = loop.signal_names()
-        self.values = (ctypes.c_double * len(names))()
-        self.vector = np.ctypeslib.as_array(self.values)
-        self.recorder = Recorder(names, n_steps + 1, record_to, list(loop.blocks))
+        self.values = np.zeros((len(names), self.n_points))
+        self.recorder = Recorder(names, n_steps + 1, record_to, list(loop.blocks),
+                                 points=self.n_points, columns=columns, consumer=consumer)
+        self._recorded = self.values if columns is None else None
+        self._columns = None if columns is None else np.asarray(columns)
         self.active = self.recorder.active  # FMU runners set it to their block's index
         self.block_index = {name: i for i, name in enumerate(loop.blocks)}
+        self.alive = np.ones(self.n_points, dtype=bool)
+        self.stops: dict[int, Stop] = {}
 
-        # The continuous states of every block that has some, in block order. ctypes arrays:
-        # ME FMUs read and write them through pointers, Python blocks through slices (lists
-        # of floats); the state vectors are a few dozen numbers at most.
+        # The continuous states of every block that has some, in block order.
         layout: dict[str, tuple[int, int]] = {}
         size = 0
         for name, block in loop.blocks.items():
@@ -71,8 +139,8 @@ class Stepper:
                 layout[name] = (size, size + n)
                 size += n
         self.size = size
-        self.state = (ctypes.c_double * max(size, 1))()  # x at t_n, then at each stage
-        self.slopes = [(ctypes.c_double * max(size, 1))() for _ in range(4)]  # k1 .. k4
+        self.state = np.zeros((size, self.n_points))    # x at t_n, then at each stage
+        self.slopes = [np.zeros((size, self.n_points)) for _ in range(4)]  # k1 .. k4
 
         self.runners: dict[str, Runner] = {}
         try:
@@ -117,12 +185,38 @@ class Stepper:
             todo += [(source[0], p) for p in loop.blocks[source[0]].feedthrough_inputs()]
         return [self.runners[n] for n in order if n in needed]
 
+    # -- points ---------------------------------------------------------------------------
+    def start_values(self, name: str, i: int) -> Mapping[str, float]:
+        """The start values of block `name` particular to point `i`."""
+        values = self.starts.get(name)
+        return values[i] if values is not None else {}
+
+    def stop_points(self, points: Sequence[int], block: str, t: float,
+                    messages: Sequence[str], ended: Sequence[bool] | None = None) -> None:
+        """Points `points` stopped in `block` at time `t` (of the step, or of one of its
+        stages: the stop is dated at the step's communication point); the other runners stop
+        driving them, and the run goes on with the rest."""
+        rows = self.recorder.n
+        t = self.t_step
+        for j, i in enumerate(points):
+            i = int(i)
+            if not self.alive[i]:
+                continue
+            self.alive[i] = False
+            self.stops[i] = Stop(block, float(t), rows, messages[j],
+                                 bool(ended[j]) if ended is not None else False)
+            for runner in self.runners.values():
+                if runner.name != block:
+                    runner.stop_point(i, f"the point stopped in block '{block}'")
+
     # -- the steps ------------------------------------------------------------------------
-    def simulate(self) -> np.ndarray:
-        """Run phases 1-6 of :mod:`fmi_pd.sim.loop` for n = 0 .. N-1, then 1-3 at t_N."""
+    def step_loop(self) -> None:
+        """Run phases 1-6 of :mod:`fmi_pd.sim.loop` for n = 0 .. N-1, then 1-3 at t_N (until
+        every point stopped)."""
         t0, h, n_steps = self.t0, self.h, self.n_steps
-        values, vector, recorder = self.values, self.vector, self.recorder
+        values, recorder, alive = self.values, self.recorder, self.alive
         count, chunk_rows = recorder.counter, recorder.chunk_rows
+        recorded, columns = self._recorded, self._columns
         data, base = recorder.chunk(0), 0
         begin = [r.begin_step for r in self.me]
         evaluate = [r.evaluate for r in self.order]
@@ -132,12 +226,17 @@ class Stepper:
         advance = [r.advance for r in self.cs]
         integrate = (self._rk4 if self.loop.integrator == "rk4" else self._euler) \
             if self.integrated else None
+        single = self.n_points == 1
+        vector = values[:, 0] if single else None
         n, t = 0, t0
+        self.t_step = t0
+        errors = np.seterr(divide="raise")  # 1/0 in a block stops the run, as in plain Python
         try:
             for runner in self.me:
                 runner.read_initial_state()
             for n in range(n_steps + 1):
                 t = t0 + n * h
+                self.t_step = t
                 values[0] = t
                 for f in begin:         # 1. ME FMUs at (t_n, x_n)
                     f(n, t)
@@ -147,9 +246,12 @@ class Stepper:
                 if row == chunk_rows:
                     base, row = n, 0
                     data = recorder.chunk(n // chunk_rows)
-                data[row] = vector
+                if single:
+                    data[row] = vector
+                else:
+                    data[row] = recorded if columns is None else values[columns]
                 count.value = n + 1
-                if n == n_steps:
+                if n == n_steps or not alive.any():
                     break
                 for f in update:        # 4. discrete updates at sample hits
                     f(n, t)
@@ -165,8 +267,26 @@ class Stepper:
             where, cause = (exc.block, exc.cause) if isinstance(exc, BlockError) else \
                 ("master", exc)
             raise SimulationError(f"run stopped at t = {t:.17g} in block '{where}': {cause}",
-                                  self.recorder.result(), t, where) from cause
-        return self.recorder.result()
+                                  self._partial(), t, where) from cause
+        finally:
+            np.seterr(**errors)
+        recorder.finish()
+
+    def _partial(self) -> np.ndarray:
+        """The rows so far of point 0 (what a failed single run keeps)."""
+        if self.recorder.consumer is not None:
+            return np.zeros(0, self.recorder.dtype)
+        return self.recorder.result(0)
+
+    def simulate(self) -> np.ndarray:
+        """A single point's run: its result, or :class:`SimulationError` (:class:`RunEnded`
+        when the FMU ended the simulation) with the rows before the stop."""
+        self.step_loop()
+        stop = self.stops.get(0)
+        if stop is None:
+            return self.recorder.result(0)
+        error = RunEnded if stop.ended else SimulationError
+        raise error(stop.describe(), self.recorder.result(0, stop.rows), stop.time, stop.block)
 
     def _stage(self, t: float, row: int) -> None:
         """Evaluate the stage blocks at stage time `t` and write the derivatives into ``row``."""
@@ -179,20 +299,17 @@ class Stepper:
 
     def _rk4(self, n: int, t: float) -> None:
         """Classic RK4 over [t_n, t_n + h] (k1 is already in ``slopes[0]``)."""
-        x, (k1, k2, k3, k4), h, size = self.state, self.slopes, self.h, self.size
-        x0 = x[:size]
+        x, (k1, k2, k3, k4), h = self.state, self.slopes, self.h
+        x0 = x.copy()
         for k, row, c in ((k1, 1, 0.5), (k2, 2, 0.5), (k3, 3, 1.0)):
-            ch = c * h
-            x[:size] = [a + ch * b for a, b in zip(x0, k)]
+            x[...] = x0 + (c * h) * k
             self._stage(self.t0 + (n + c) * h, row)
         w1, w2 = h / 6.0, h / 3.0
-        x[:size] = [a + w1 * (p + s) + w2 * (q + r)
-                    for a, p, q, r, s in zip(x0, k1, k2, k3, k4)]
+        x[...] = x0 + w1 * (k1 + k4) + w2 * (k2 + k3)
 
     def _euler(self, n: int, t: float) -> None:
         """Explicit Euler over [t_n, t_n + h]."""
-        x, k1, h, size = self.state, self.slopes[0], self.h, self.size
-        x[:size] = [a + h * b for a, b in zip(x[:size], k1)]
+        self.state[...] = self.state + self.h * self.slopes[0]
 
     def free(self) -> None:
         """Free what the runners allocated (FMU instances) and the recorder's file."""
