@@ -94,12 +94,14 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from fmi_pd.files import output_file
+    from fmi_pd.files import output_file, output_folder
     from fmi_pd.progress import Progress
+    from fmi_pd.scenario.cluster import scheduler_address
     from fmi_pd.scenario.format import MAX_SAMPLES, load_scenario
     from fmi_pd.scenario.junit import write_junit
-    from fmi_pd.scenario.pipeline import check_scenario
+    from fmi_pd.scenario.pipeline import check_scenario, write_outputs
     from fmi_pd.scenario.runs import RunsInterrupted
+    from fmi_pd.scenario.soundness import plot_box, write_table
 
     scenario = load_scenario(args.scenario)
     if not scenario.checks:
@@ -108,12 +110,17 @@ def _cmd_check(args: argparse.Namespace) -> int:
         raise InputError(f"--samples: must be between 0 and {MAX_SAMPLES}, got {args.samples}")
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers: must be >= 1, got {args.workers}")
+    if args.batch_size is not None and args.batch_size < 1:
+        raise InputError(f"--batch-size: must be >= 1, got {args.batch_size}")
     junit = output_file(args.junit, "--junit") if args.junit else None
-    progress = Progress(f"runs of {scenario.name}")
+    out = output_folder(args.out) if args.out else None
+    scheduler = scheduler_address(args.scheduler)
+    progress = Progress(f"points of {scenario.name}")
     try:
         box = check_scenario(scenario, samples=args.samples, seed=args.seed,
                              workers=args.workers, progress=progress.update,
-                             timeout=args.timeout)
+                             timeout=args.timeout, sampler=args.sampler, scheduler=scheduler,
+                             batch_size=args.batch_size, worst_run=out is not None)
     except RunsInterrupted as stop:
         progress.close()
         if junit is not None and stop.results:
@@ -127,13 +134,25 @@ def _cmd_check(args: argparse.Namespace) -> int:
               f"(rho1 = {design.rho1:.4g}, a = {design.a:g}, {design.guarantee})")
     elif design is not None:
         print(f"design: no Theorem 2 bound: {design.message}")
-    print(f"{scenario.name}: {len(box.runs)} runs (vertices of the uncertain box"
-          f"{f' + {args.samples} samples' if args.samples else ''})")
-    for outcome, run in box.worst():
+    samples = f" + {args.samples} {args.sampler} samples (seed {args.seed})" if args.samples \
+        else ""
+    print(f"{scenario.name}: {len(box.runs)} points (vertices of the uncertain box{samples})")
+    for outcome, run in box.worst_cases():
         print(f"  {outcome.describe()}; worst case at {run.parameters or 'nominal'}")
-    for run in box.runs:
-        if run.error:
-            print(f"  run at {run.parameters or 'nominal'} stopped: {run.error.splitlines()[0]}")
+    for line in box.soundness.lines():
+        print(line)
+    stopped = [run for run in box.runs if run.error]
+    for run in stopped[:10]:
+        print(f"  run at {run.parameters or 'nominal'} stopped: {run.error.splitlines()[0]}")
+    if len(stopped) > 10:
+        print(f"  ... and {len(stopped) - 10} more runs stopped (see the table)")
+    if out is not None:
+        for path in (*write_table(box.soundness, out), plot_box(box.soundness,
+                                                                 out / f"{scenario.name}_box.png")):
+            print(f"wrote {path}")
+        if box.worst is not None:
+            for path in write_outputs(box.worst, out, suffix="_worst"):
+                print(f"wrote {path} (the worst point's run)")
     if junit is not None:
         write_junit(scenario.name, box.runs, junit)
     return EXIT_OK if box.passed else EXIT_FAILED
@@ -207,9 +226,22 @@ def _parser() -> argparse.ArgumentParser:
                                 "results against the bounds (exit 1 if one fails)")
     check.add_argument("scenario", help="a scenario .toml file")
     check.add_argument("--junit", metavar="FILE", help="write JUnit XML")
-    check.add_argument("--samples", type=int, default=0, help="random interior points besides the vertices")
+    check.add_argument("--samples", type=int, default=0,
+                       help="interior points of the box besides its vertices (Monte Carlo)")
+    check.add_argument("--sampler", choices=("uniform", "lhs", "sobol"), default="uniform",
+                       help="how the interior points are drawn (default: uniform)")
     check.add_argument("--seed", type=int, default=0, help="seed of the interior points")
-    check.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    check.add_argument("--workers", type=int, default=None,
+                       help="worker processes of the local cluster (default: one per core)")
+    check.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                       help="an existing Dask scheduler, tcp://HOST:PORT (default: "
+                       "$DASK_SCHEDULER_ADDRESS, else a local cluster)")
+    check.add_argument("--batch-size", type=int, default=None, metavar="N",
+                       help="points run in lockstep per batch (default: shared between the "
+                       "workers, at most 64)")
+    check.add_argument("--out", default=None, metavar="DIR",
+                       help="write the per-point table (CSV, Parquet), the figure of the box "
+                       "and the worst point's run here")
     check.add_argument("--timeout", type=_seconds, default=None, metavar="SECONDS",
                        help="wall-clock limit of each run and of the design (default: the "
                        "scenario's [scenario] timeout, 600 s)")

@@ -10,10 +10,11 @@ import numpy as np
 
 from fmi_pd.files import atomic_write
 
-__all__ = ["plot_run", "plot_majorant"]
+__all__ = ["plot_run", "plot_majorant", "pyplot", "save"]
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib's pyplot on the Agg backend (no screen needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -26,7 +27,7 @@ def _group(names, prefix: str) -> list[str]:
     return [n for n in names if re.fullmatch(re.escape(prefix) + r"\d*", n)]
 
 
-def _save(fig, plt, path: str | Path) -> Path:
+def save(fig, plt, path: str | Path) -> Path:
     """Write `fig` as PNG to `path` through a temporary file (never a half-written figure)."""
     path = Path(path)
     try:
@@ -41,7 +42,7 @@ def plot_run(result: np.ndarray, title: str, path: str | Path, error_bound: floa
              outputs: Sequence[str] = ()) -> Path:
     """Three panels over time: the tracked `outputs` (result columns) and the references,
     the errors (with the bound) and the control signals; written to `path` (PNG)."""
-    plt = _pyplot()
+    plt = pyplot()
     names = result.dtype.names
     t = result["time"]
     controllers = sorted({n.split(".")[0] for n in names if re.fullmatch(r"[\w]+\.e\d*", n)})
@@ -74,12 +75,12 @@ def plot_run(result: np.ndarray, title: str, path: str | Path, error_bound: floa
         ax.grid(alpha=0.3)
         if ax.lines:
             ax.legend(loc="upper right", fontsize=8, ncol=3)
-    return _save(fig, plt, path)
+    return save(fig, plt, path)
 
 
 def plot_majorant(report, path: str | Path) -> Path:
     """chi(rho) of eq. 51 with rho1, rho2 marked (like Figures 19 and 37)."""
-    plt = _pyplot()
+    plt = pyplot()
     curve = report.curve
     fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
     ax.plot(curve.rho, curve.chi, color="tab:blue", label=r"$\dot\rho = \chi(\rho)$ (eq. 51)")
@@ -96,4 +97,4 @@ def plot_majorant(report, path: str | Path) -> Path:
            title=f"{report.scenario}: majorant system, a = {report.a:g}")
     ax.grid(alpha=0.3)
     ax.legend()
-    return _save(fig, plt, path)
+    return save(fig, plt, path)

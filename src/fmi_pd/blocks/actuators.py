@@ -75,16 +75,16 @@ class PWM(Block):
 
     def duty(self, u: np.ndarray) -> np.ndarray:
         """The duty cycle ``delta`` of the held input `u`, clipped to ``[0, 1]``."""
-        return np.clip((u - self.u_min) / self._span, 0.0, 1.0)
+        return np.minimum(np.maximum((u - self.u_min) / self._span, 0.0), 1.0)
 
     def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         j = round((t - self._t0) * self._inv_h) % self._k  # the step's place in its period
         delta = x[0] if j else self.duty(u[0])
-        high = delta * self._k - j  # the part of step j that is high
+        high = np.minimum(np.maximum(delta * self._k - j, 0.0), 1.0)  # step j's part high
         if self.quantize:
             high = np.where(high >= 0.5, 1.0, 0.0)
-        partial = self.u_min + self._span * high
-        return (np.where(high >= 1.0, self.u_max, np.where(high <= 0.0, self.u_min, partial)),)
+        # u_min + span * high, with the levels exact (u_min + span may not round to u_max)
+        return (np.where(high == 1.0, self.u_max, self.u_min + self._span * high),)
 
     def update(self, t: float, x: Signals, u: Signals) -> Signals:
         if round((t - self._t0) * self._inv_h) % self._k:

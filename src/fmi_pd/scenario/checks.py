@@ -16,8 +16,8 @@ from fmi_pd.scenario.format import Check, Scenario
 if TYPE_CHECKING:  # pragma: no cover
     from fmi_pd.scenario.runs import RunResult
 
-__all__ = ["CheckOutcome", "evaluate_checks", "failed_checks", "settling_time", "signal_norm",
-           "worst_case"]
+__all__ = ["CheckOutcome", "CheckMonitor", "evaluate_checks", "failed_checks", "settling_time",
+           "signal_norm", "worst_case"]
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,11 @@ class CheckOutcome:
 # ------------------------------------------------------------------ checking --
 
 def _columns(result: np.ndarray, scenario: Scenario, signal: Sequence[str]) -> list[str]:
-    names = result.dtype.names
+    return _column_names(list(result.dtype.names), scenario, signal)
+
+
+def _column_names(names: list[str], scenario: Scenario, signal: Sequence[str]) -> list[str]:
+    """The columns a check's `signal` names: a column, or a vector (``pd.e`` is ``pd.e1..``)."""
     columns = []
     for s in signal:
         if s in names:
@@ -95,40 +99,181 @@ def evaluate_checks(scenario: Scenario, result: np.ndarray, failed: bool,
     """Hold `result` against the scenario's checks (``failed``: the run stopped early).
 
     A check whose bound is a design quantity missing from `bounds` fails, saying
-    `unbounded` (why the design gave none).
+    `unbounded` (why the design gave none). This is :class:`CheckMonitor` on one point's
+    whole result: a batch's points are judged by the very same reduction.
     """
-    outcomes = []
-    time = result["time"]
-    for check in scenario.checks:
-        if isinstance(check.bound, str) and check.bound not in bounds:
-            outcomes.append(CheckOutcome(check.name, check.kind, math.nan, math.nan,
-                                         check.expect, False, math.nan, check.threshold,
-                                         note=f"no {check.bound} bound: {unbounded}"))
-            continue
-        norm = signal_norm(result, scenario, check.signal)
-        window = time >= check.after - 1e-12
-        values = norm[window] if window.any() else norm[-1:]
-        times = time[window] if window.any() else time[-1:]
-        bound = bounds[check.bound] if isinstance(check.bound, str) else float(check.bound)
+    names = list(result.dtype.names)
+    monitor = CheckMonitor(scenario, names, 1, bounds, unbounded, times=result["time"])
+    rows = np.ascontiguousarray(
+        np.column_stack([result[n] for n in names]) if len(result) else
+        np.empty((0, len(names))))[:, monitor.columns]
+    monitor.consume(rows, 0, np.array([len(result)]))
+    return monitor.outcomes([failed], [len(result)])[0]
+
+
+class CheckMonitor:
+    """The scenario's checks, reduced online over the rows of a run of ``N`` points.
+
+    The rows come chunk by chunk (:meth:`consume`; a batch keeps no rows): for every check
+    and point, the running maximum of the norm of the check's columns (and where it was
+    first reached), the last value, and the last time the norm was not below a settling
+    threshold, all within the check's window ``t >= after``. :meth:`outcomes` turns them into
+    the verdicts :func:`evaluate_checks` gives for a whole result.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    names : sequence of str
+        The run's signal names (``time`` first).
+    points : int
+    bounds : mapping
+        The design's bounds (``theorem2.e``, ...).
+    unbounded : str
+        Why the design gave no bound, for checks that need one.
+    times : array, optional
+        The time of every row (default: ``t0 + j h`` of the scenario's grid, ``t0 = 0``).
+
+    Attributes
+    ----------
+    columns : list of int
+        The columns (indices into `names`) the monitor needs: record only these.
+    """
+
+    def __init__(self, scenario: Scenario, names: Sequence[str], points: int,
+                 bounds: Mapping[str, float], unbounded: str = "the design gave no bound",
+                 times: np.ndarray | None = None) -> None:
+        self.scenario, self.bounds, self.unbounded = scenario, dict(bounds), unbounded
+        self.n = int(points)
+        self._times = times
+        self._h = scenario.step
+        index = {name: i for i, name in enumerate(names)}
+        wanted = [0]
+        self.groups: list[list[int]] = []
+        for check in scenario.checks:
+            group = [index[c] for c in _column_names(list(names), scenario, check.signal)]
+            self.groups.append([_position(wanted, c) for c in group])
+        self.columns = wanted
+        shape = (len(scenario.checks), self.n)
+        self.peak = np.full(shape, -np.inf)       # max of the finite-or-inf norm in the window
+        self.peak_time = np.full(shape, np.nan)
+        self.last = np.full(shape, np.nan)        # last value in the window
+        self.last_time = np.full(shape, np.nan)
+        self.seen = np.zeros(shape, dtype=bool)   # any row in the window
+        self.first_row = np.full(shape, -1)       # first row in the window
+        self.above_row = np.full(shape, -1)       # last row in the window not below threshold
+        self.tail = np.full(shape, np.nan)        # the value of the last row at all
+        self.tail_time = np.full(self.n, np.nan)
+        self.rows = np.zeros(self.n, dtype=np.int64)  # rows seen per point
+
+    def time_of(self, row: np.ndarray) -> np.ndarray:
+        """The times of global rows `row`."""
+        if self._times is not None:
+            return self._times[row]
+        return 0.0 + row * self._h
+
+    def consume(self, rows: np.ndarray, first: int, limits: np.ndarray) -> None:
+        """Rows ``first ..`` of the run (``(r, k, N)``, or ``(r, k)`` for one point, in the
+        order of :attr:`columns`); a point's rows from ``limits[point]`` on are not its own
+        (it stopped) and are left out."""
+        if rows.ndim == 2:
+            rows = rows[:, :, None]
+        r = rows.shape[0]
+        if r == 0:
+            return
+        index = first + np.arange(r)
+        valid = index[:, None] < np.asarray(limits)[None, :]            # (r, N)
+        times = rows[:, 0, 0] if self._times is None else self._times[index]
+        count = valid.sum(axis=0)
+        has = count > 0
+        last_valid = np.where(has, count - 1, 0)                         # rows are a prefix
+        self.tail_time = np.where(has, times[last_valid], self.tail_time)
+        self.rows += count
+        with np.errstate(over="ignore", invalid="ignore"):
+            for c, (check, group) in enumerate(zip(self.scenario.checks, self.groups)):
+                norm = np.sqrt(sum(rows[:, j, :] ** 2 for j in group))   # (r, N)
+                self.tail[c] = np.where(has, norm[last_valid, np.arange(self.n)], self.tail[c])
+                window = (times >= check.after - 1e-12)[:, None] & valid
+                inside = window.any(axis=0)
+                if not inside.any():
+                    continue
+                first_in = np.argmax(window, axis=0)
+                last_in = r - 1 - np.argmax(window[::-1], axis=0)
+                self.first_row[c] = np.where(inside & (self.first_row[c] < 0),
+                                             first + first_in, self.first_row[c])
+                self.seen[c] |= inside
+                cols = np.arange(self.n)
+                self.last[c] = np.where(inside, norm[last_in, cols], self.last[c])
+                self.last_time[c] = np.where(inside, times[last_in], self.last_time[c])
+                finite = np.where(np.isfinite(norm), norm, np.inf)
+                masked = np.where(window, finite, -np.inf)
+                at = np.argmax(masked, axis=0)
+                value = masked[at, cols]
+                better = inside & (value > self.peak[c])
+                self.peak[c] = np.where(better, value, self.peak[c])
+                self.peak_time[c] = np.where(better, times[at], self.peak_time[c])
+                if check.kind == "settles":
+                    above = window & ~(norm < check.threshold)
+                    any_above = above.any(axis=0)
+                    last_above = r - 1 - np.argmax(above[::-1], axis=0)
+                    self.above_row[c] = np.where(any_above, first + last_above,
+                                                 self.above_row[c])
+
+    def outcomes(self, failed: Sequence[bool],
+                 rows: Sequence[int]) -> list[tuple[CheckOutcome, ...]]:
+        """Every point's verdicts: `failed` says which points' runs stopped early, `rows`
+        how many rows each recorded."""
+        result = []
+        for i in range(self.n):
+            outcomes = []
+            for c, check in enumerate(self.scenario.checks):
+                outcomes.append(self._outcome(c, check, i, bool(failed[i]), int(rows[i])))
+            result.append(tuple(outcomes))
+        return result
+
+    def _outcome(self, c: int, check: Check, i: int, failed: bool, rows: int) -> CheckOutcome:
+        if isinstance(check.bound, str) and check.bound not in self.bounds:
+            return CheckOutcome(check.name, check.kind, math.nan, math.nan, check.expect, False,
+                                math.nan, check.threshold,
+                                note=f"no {check.bound} bound: {self.unbounded}")
+        bound = self.bounds[check.bound] if isinstance(check.bound, str) else float(check.bound)
+        if self.seen[c, i]:
+            peak, peak_time = self.peak[c, i], self.peak_time[c, i]
+            last, last_time = self.last[c, i], self.last_time[c, i]
+            first_row, above = self.first_row[c, i], self.above_row[c, i]
+        else:  # no row in the window: the last row stands for it
+            tail = self.tail[c, i]
+            peak = tail if np.isfinite(tail) else np.inf
+            peak_time = last_time = self.tail_time[i]
+            last = tail
+            first_row = rows - 1
+            settled = check.threshold is not None and tail < check.threshold
+            above = -1 if settled else rows - 1
         if check.kind == "final":
-            value, at = float(values[-1]), float(times[-1])
+            value, at = float(last), float(last_time)
         elif check.kind == "settles":
-            value = settling_time(times, values, check.threshold)
+            if above < 0:
+                value = float(self.time_of(np.array([first_row]))[0])
+            elif above + 1 < rows:
+                value = float(self.time_of(np.array([above + 1]))[0])
+            else:
+                value = math.inf
             at = value
         else:
-            finite = np.where(np.isfinite(values), values, np.inf)
-            i = int(np.argmax(finite)) if len(finite) else 0
-            value, at = (float(finite[i]), float(times[i])) if len(finite) else (math.inf, 0.0)
+            value, at = float(peak), float(peak_time)
         if check.kind == "diverges":
             holds = failed or value > bound
         else:
             holds = not failed and value <= bound
         passed = holds if check.expect == "hold" else not holds
-        outcomes.append(CheckOutcome(check.name, check.kind, value, bound, check.expect,
-                                     passed, at, check.threshold))
-    return tuple(outcomes)
+        return CheckOutcome(check.name, check.kind, value, bound, check.expect, passed, at,
+                            check.threshold)
 
 
+def _position(wanted: list[int], column: int) -> int:
+    """The index of `column` in `wanted`, appending it if new."""
+    if column not in wanted:
+        wanted.append(column)
+    return wanted.index(column)
 
 
 def failed_checks(scenario: Scenario, why: str) -> tuple[CheckOutcome, ...]:

@@ -11,6 +11,7 @@ every check that needs a Theorem 2 bound fails, saying why (the design's message
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -22,7 +23,16 @@ from fmi_pd.plots import plot_majorant, plot_run
 from fmi_pd.scenario.checks import CheckOutcome, worst_case
 from fmi_pd.scenario.design_step import DesignReport, design_scenario
 from fmi_pd.scenario.format import Scenario
-from fmi_pd.scenario.runs import RunResult, RunsInterrupted, run_box, run_points, scenario_fmus
+from fmi_pd.scenario.cluster import dask_executor
+from fmi_pd.scenario.runs import (
+    RunResult,
+    RunsInterrupted,
+    box_points,
+    check_points,
+    run_points,
+    scenario_fmus,
+)
+from fmi_pd.scenario.soundness import Soundness, soundness
 from fmi_pd.sim import write_csv
 
 __all__ = ["ScenarioOutcome", "BoxOutcome", "design_if_needed", "simulate_scenario",
@@ -46,17 +56,27 @@ class ScenarioOutcome:
 
 @dataclass
 class BoxOutcome:
-    """A scenario checked over its uncertain box: one run per point."""
+    """A scenario checked over its uncertain box: one run per point.
+
+    Attributes
+    ----------
+    soundness : Soundness
+        The summary of the points (worst point, violations, smallest margin).
+    worst : ScenarioOutcome or None
+        The worst point's whole run, simulated again (rows and all), when asked for.
+    """
 
     scenario: Scenario
     design: DesignReport | None
     runs: list[RunResult]
+    soundness: Soundness | None = None
+    worst: ScenarioOutcome | None = None
 
     @property
     def passed(self) -> bool:
         return all(r.passed and r.error is None for r in self.runs)
 
-    def worst(self) -> list[tuple[CheckOutcome, RunResult]]:
+    def worst_cases(self) -> list[tuple[CheckOutcome, RunResult]]:
         """Per check, the outcome that decides it over the box, and its run."""
         return [worst_case(i, check, self.runs) for i, check in enumerate(self.scenario.checks)]
 
@@ -100,26 +120,56 @@ def simulate_scenario(scenario: Scenario, design: DesignReport | None = None,
     return ScenarioOutcome(scenario, design, run)
 
 
+def default_batch_size(points: int, workers: int) -> int:
+    """Points per batch: the points shared out between the workers, at most 64 a batch (so
+    that progress and a crash's bisection stay fine-grained)."""
+    return max(1, min(64, -(-points // max(1, workers))))
+
+
 def check_scenario(scenario: Scenario, samples: int = 0, seed: int = 0,
                    workers: int | None = None,
                    progress: Callable[[int, int], None] | None = None,
-                   timeout: float | None = None) -> BoxOutcome:
-    """Design once for the whole box, then run and check at every point of it."""
+                   timeout: float | None = None, sampler: str = "uniform",
+                   scheduler: str | None = None, batch_size: int | None = None,
+                   worst_run: bool = False) -> BoxOutcome:
+    """Design once for the whole box, then run and check at every point of it: the box's
+    vertices and `samples` points drawn by `sampler` with `seed`.
+
+    The points run in batches (lockstep runs of many points, each in a child process): on
+    the Dask cluster at `scheduler`, else on a local Dask cluster of `workers` processes
+    (one per core by default) when there is more than one batch, else in a child of this
+    process. `worst_run` simulates the worst point again, whole, for its figures.
+    """
     design = design_if_needed(scenario, timeout)
-    runs = run_box(scenario, design.bounds if design else {}, samples=samples, seed=seed,
-                   workers=workers, progress=progress, unbounded=_unbounded(design),
-                   gain=design.gain if design else None, timeout=timeout)
-    return BoxOutcome(scenario, design, runs)
+    points = box_points(scenario, samples, seed, sampler)
+    workers = workers if workers is not None else (os.cpu_count() or 1)
+    size = batch_size or default_batch_size(len(points), workers)
+    options = dict(bounds=design.bounds if design else {}, workers=workers, batch_size=size,
+                   timeout=timeout, progress=progress, unbounded=_unbounded(design),
+                   gain=design.gain if design else None)
+    if scheduler is None and (workers == 1 or len(points) <= size):
+        runs = check_points(scenario, points, **options)
+    else:
+        with dask_executor(scheduler, workers) as executor:
+            runs = check_points(scenario, points, executor=executor, **options)
+    box = BoxOutcome(scenario, design, runs, soundness(scenario, runs))
+    if worst_run and runs:
+        worst = runs[box.soundness.worst]
+        overrides = {k: v for k, v in worst.parameters.items() if k in scenario.plant.uncertain}
+        (run,) = run_points(scenario, [overrides], options["bounds"], timeout=timeout,
+                            unbounded=options["unbounded"], gain=options["gain"])
+        box.worst = ScenarioOutcome(scenario, design, run)
+    return box
 
 
 def write_outputs(outcome: ScenarioOutcome, out_dir: str | Path, csv: bool = True,
-                  figures: bool = True, incomplete: bool = False) -> list[Path]:
+                  figures: bool = True, incomplete: bool = False, suffix: str = "") -> list[Path]:
     """Write the run's CSV and figures (run, and the majorant when designed) into `out_dir`;
     returns (and adds to ``outcome.files``) the files written. `incomplete` (an interrupted
-    run) names them ``<scenario>.incomplete.*``."""
+    run) names them ``<scenario>.incomplete.*``; `suffix` goes after the scenario's name."""
     out = output_folder(out_dir)
     scenario, design, run = outcome.scenario, outcome.design, outcome.run
-    stem = f"{scenario.name}.incomplete" if incomplete else scenario.name
+    stem = f"{scenario.name}{suffix}.incomplete" if incomplete else f"{scenario.name}{suffix}"
     files = []
     if csv:
         files.append(out / f"{stem}.csv")
@@ -129,6 +179,6 @@ def write_outputs(outcome: ScenarioOutcome, out_dir: str | Path, csv: bool = Tru
                               design.e_bound if design else None,
                               [f"plant.{n}" for n in scenario.plant.y]))
         if design is not None and design.curve is not None:
-            files.append(plot_majorant(design, out / f"{scenario.name}_majorant.png"))
+            files.append(plot_majorant(design, out / f"{scenario.name}{suffix}_majorant.png"))
     outcome.files += files
     return files

@@ -20,18 +20,21 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
+from scipy.stats import qmc
 
 from fmi_pd.children import Exit, Interrupted, run_in_children
 from fmi_pd.design import GainForm
 from fmi_pd.errors import InputError
 from fmi_pd.fmi import extraction_root, read_archive, set_extraction_root
-from fmi_pd.scenario.checks import CheckOutcome, evaluate_checks, failed_checks
+from fmi_pd.scenario.checks import CheckMonitor, CheckOutcome, evaluate_checks, failed_checks
 from fmi_pd.scenario.factories import build_loop, plant_fmu_path, scenario_fmu
 from fmi_pd.scenario.format import Scenario, load_scenario
 from fmi_pd.sim import FMUBlock, SimulationError, read_rows
+from fmi_pd.sim.results import result_dtype
 
-__all__ = ["RunResult", "RunsInterrupted", "run_scenario", "run_points", "run_box",
-           "box_points", "scenario_fmus", "check_runnable", "DEFAULT_TIMEOUT"]
+__all__ = ["RunResult", "RunsInterrupted", "run_scenario", "run_points", "run_batch",
+           "check_points", "run_box", "box_points", "batches", "scenario_fmus",
+           "check_runnable", "DEFAULT_TIMEOUT", "SAMPLERS"]
 
 
 @dataclass(frozen=True)
@@ -225,18 +228,159 @@ def run_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def box_points(scenario: Scenario, samples: int = 0, seed: int = 0) -> list[dict[str, float]]:
-    """Every vertex of the ``[plant] uncertain`` box, then `samples` seeded interior points
-    (a single empty point when the box is empty)."""
+def _plant_start(scenario: Scenario, overrides: Mapping[str, float]) -> dict[str, float]:
+    """The plant's start values particular to one point: its parameter overrides (a start
+    value the scenario gives in ``[plant] start`` wins, as in a single run)."""
+    return {k: float(v) for k, v in overrides.items() if k not in scenario.plant_start}
+
+
+def run_batch(scenario: Scenario, points: Sequence[Mapping[str, float]],
+              bounds: Mapping[str, float] | None = None,
+              unbounded: str = "the scenario was not designed",
+              gain: GainForm | None = None) -> list[RunResult]:
+    """Run the scenario at `points` in lockstep, in this process: one FMU instance per point,
+    all stepped together (:meth:`~fmi_pd.sim.Loop.run_batch`); each point's verdicts come from
+    the checks reduced online (:class:`~fmi_pd.scenario.checks.CheckMonitor`), so no rows
+    are kept (:attr:`RunResult.result` is empty). A point whose FMU fails or ends the run
+    gets its own verdict; the others go on.
+    """
+    bounds = dict(bounds or {})
+    loop = build_loop(scenario, gain)
+    try:
+        names = loop.signal_names()
+        monitor = CheckMonitor(scenario, names, len(points), bounds, unbounded)
+        starts = {"plant": [_plant_start(scenario, p) for p in points]}
+        run = loop.run_batch(scenario.stop_time, len(points), starts,
+                             columns=[names[i] for i in monitor.columns],
+                             consumer=monitor.consume)
+    finally:
+        loop.close()
+    stops = run.stops
+    rows = [stops[i].rows if i in stops else run.rows for i in range(len(points))]
+    failed = [i in stops and not stops[i].ended for i in range(len(points))]
+    outcomes = monitor.outcomes(failed, rows)
+    empty = np.zeros(0, result_dtype(names))
+    return [RunResult(scenario=scenario.name,
+                      parameters={**scenario.plant.parameters, **dict(p)}, result=empty,
+                      checks=outcomes[i], error=stops[i].describe() if i in stops else None,
+                      bounds=bounds)
+            for i, p in enumerate(points)]
+
+
+def _batch_in_child(scenario: Scenario, points: list[dict[str, float]],
+                    bounds: Mapping[str, float], unbounded: str, gain: GainForm | None,
+                    extractions: str) -> list[RunResult]:
+    set_extraction_root(extractions)
+    return run_batch(scenario, points, bounds, unbounded, gain)
+
+
+def batches(count: int, size: int) -> list[list[int]]:
+    """Point indices ``0 .. count-1`` in consecutive batches of at most `size`."""
+    return [list(range(i, min(i + size, count))) for i in range(0, count, max(1, size))]
+
+
+def check_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
+                 bounds: Mapping[str, float] | None = None, *, workers: int = 1,
+                 batch_size: int = 64, timeout: float | None = None,
+                 progress: Callable[[int, int], None] | None = None,
+                 unbounded: str = "the scenario was not designed",
+                 gain: GainForm | None = None, executor: Any = None) -> list[RunResult]:
+    """Verdicts at many points: batches of up to `batch_size` points run in lockstep
+    (:func:`run_batch`), each batch in a child process.
+
+    A batch whose process dies or hangs is split in two and the halves run again, until the
+    point that kills it is alone; that point is then run on its own, recording its rows to a
+    file (:func:`run_points`), so its verdict names the block, the signal or exit status and
+    the last completed time, and keeps its rows. Every other point keeps its own verdict.
+
+    Parameters
+    ----------
+    executor : object, optional
+        Runs the batches (:class:`~fmi_pd.scenario.cluster.LocalChildren` by default, with
+        `workers` children at a time; :class:`~fmi_pd.scenario.cluster.DaskExecutor` on a
+        Dask cluster).
+    """
+    from fmi_pd.scenario.cluster import LocalChildren
+
+    check_runnable(scenario, gain)
+    bounds = dict(bounds or {})
+    timeout = scenario.timeout if timeout is None else timeout
+    executor = executor or LocalChildren(workers)
+    results: list[RunResult | None] = [None] * len(points)
+    done = [0]
+    queue = batches(len(points), batch_size)
+    alone: list[int] = []
+
+    def finished(indices: list[int], ended: Exit) -> None:
+        if ended.ok:
+            for i, run in zip(indices, ended.value):
+                results[i] = run
+            done[0] += len(indices)
+            if progress:
+                progress(done[0], len(points))
+        elif len(indices) > 1:  # split it until the point that kills it is alone
+            half = len(indices) // 2
+            queue.extend([indices[:half], indices[half:]])
+        else:
+            alone.append(indices[0])
+
+    try:
+        while queue:
+            round_, queue[:] = list(queue), []
+            executor.run(scenario, [[dict(points[i]) for i in b] for b in round_], bounds,
+                         unbounded, gain, timeout,
+                         lambda k, ended: finished(round_[k], ended))
+        if alone:
+            single = run_points(scenario, [points[i] for i in alone], bounds,
+                                workers=workers, timeout=timeout, unbounded=unbounded,
+                                gain=gain)
+            for i, run in zip(alone, single):
+                results[i] = run
+                done[0] += 1
+                if progress:
+                    progress(done[0], len(points))
+    except (Interrupted, RunsInterrupted):
+        raise RunsInterrupted([r if r is not None else _interrupted(scenario, p, bounds)
+                               for r, p in zip(results, points)]) from None
+    return [r for r in results if r is not None]
+
+
+def _interrupted(scenario: Scenario, point: Mapping[str, float],
+                 bounds: Mapping[str, float]) -> RunResult:
+    """The result of a point that an interruption kept from running."""
+    return RunResult(scenario=scenario.name,
+                     parameters={**scenario.plant.parameters, **dict(point)},
+                     result=np.zeros(0, [("time", float)]),
+                     checks=failed_checks(scenario, "interrupted before it ran"),
+                     error="interrupted before it ran", bounds=dict(bounds))
+
+
+#: How interior points of the box are drawn (``--sampler``).
+SAMPLERS = ("uniform", "lhs", "sobol")
+
+
+def box_points(scenario: Scenario, samples: int = 0, seed: int = 0,
+               sampler: str = "uniform") -> list[dict[str, float]]:
+    """Every vertex of the ``[plant] uncertain`` box, then `samples` interior points drawn by
+    `sampler` (uniform, Latin hypercube or scrambled Sobol', :mod:`scipy.stats.qmc`) with
+    `seed`: the same seed gives the same points (a single empty point when the box is empty).
+    """
+    if sampler not in SAMPLERS:
+        raise InputError(f"--sampler: must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
     names = list(scenario.plant.uncertain)
     if not names:
         return [{}]
     lows = np.array([scenario.plant.uncertain[n][0] for n in names])
     highs = np.array([scenario.plant.uncertain[n][1] for n in names])
     points = [dict(zip(names, map(float, v))) for v in product(*zip(lows, highs))]
-    rng = np.random.default_rng(seed)
-    points += [dict(zip(names, map(float, lows + (highs - lows) * rng.random(len(names)))))
-               for _ in range(samples)]
+    if samples:
+        if sampler == "uniform":
+            unit = np.random.default_rng(seed).random((samples, len(names)))
+        elif sampler == "lhs":
+            unit = qmc.LatinHypercube(d=len(names), seed=seed).random(samples)
+        else:
+            unit = qmc.Sobol(d=len(names), scramble=True, seed=seed).random(samples)
+        points += [dict(zip(names, map(float, lows + (highs - lows) * u))) for u in unit]
     return points
 
 

@@ -305,9 +305,20 @@ class FMURunner(Runner):
         self._evaluate_flags = read
         self._stage_flags = SET_TIME | (SET_STATES if states is not None else 0)
         self._step_flags = DO_STEP
+        self._fused = False
         # Which block is in the FMU's code right now, for a reader of the run's file when
         # this process dies in it (one store per call).
         self.active, self.index = run.active, run.block_index[name]
+
+    def prepare(self, staged: set[str]) -> None:
+        """A CS plant stepped at every step, whose outputs do not feed through and that has
+        no Jacobian outputs, needs one call per step when nothing is integrated between its
+        inputs and its step: set the inputs, ``doStep``, get the outputs (those of the next
+        communication point, which is when the master reads them)."""
+        if (not self.me and self.k is None and not self.feeds_through and self.jacobian is None
+                and not self.run.integrated_any):
+            self._fused = True
+            self._step_flags = SET_INPUTS | DO_STEP | GET_OUTPUTS
 
     def _call(self, flags: int, t: float, h: float = 0.0) -> None:
         """One batch call; the points whose instance stopped in it stop in the stepper."""
@@ -372,8 +383,8 @@ class FMURunner(Runner):
 
     def evaluate(self, n: int, t: float) -> None:
         """Outputs into the signal rows (after the inputs, if some feed through)."""
-        if self.k is not None and n % self.k:
-            return
+        if (self.k is not None and n % self.k) or (self._fused and n > 0):
+            return  # held, or already read by the last step's call
         try:
             self._call(self._evaluate_flags, t)
             if self.jacobian is not None:
@@ -393,6 +404,8 @@ class FMURunner(Runner):
     def set_inputs(self, n: int) -> None:
         """CS, at its sample hits: the inputs computed at t_n (before the integrator's stages
         overwrite the stage blocks' rows)."""
+        if self._fused:
+            return  # set by the step's one call
         if self.k is None or n % self.k == 0:
             try:
                 self._call(SET_INPUTS, self.run.t0 + n * self.run.h)

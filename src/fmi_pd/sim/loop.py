@@ -298,7 +298,8 @@ class Loop:
     def run_batch(self, stop_time: float, points: int,
                   starts: Mapping[str, Sequence[Mapping[str, float]]] | None = None,
                   columns: Sequence[str] | None = None,
-                  consumer: Callable[[np.ndarray], None] | None = None) -> BatchRun:
+                  consumer: Callable[[np.ndarray, int, np.ndarray], None] | None = None
+                  ) -> BatchRun:
         """Simulate `points` points in lockstep (one FMU instance per point and FMU block).
 
         Parameters
@@ -312,8 +313,9 @@ class Loop:
         columns : sequence of str, optional
             Record only these signals (names of :meth:`signal_names`).
         consumer : callable, optional
-            ``consumer(rows)`` with the recorded rows chunk by chunk, each ``(r, k, N)``
-            (``(r, k)`` for one point), instead of keeping them.
+            ``consumer(rows, first, limits)`` with the recorded rows chunk by chunk, each
+            ``(r, k, N)`` (``(r, k)`` for one point) from row `first` on, instead of keeping
+            them; ``limits[i]`` is how many rows are point `i`'s own.
 
         Returns
         -------

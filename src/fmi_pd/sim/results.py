@@ -69,8 +69,9 @@ class Recorder:
     columns : sequence of int, optional
         Record only these columns (indices into `names`; all by default).
     consumer : callable, optional
-        ``consumer(rows)`` with each full chunk (``(r, k, N)``, or ``(r, k)`` for one point)
-        and, at :meth:`finish`, the last partial one; the chunk's memory is then reused.
+        ``consumer(rows, first)`` with each full chunk (``(r, k, N)``, or ``(r, k)`` for one
+        point; `first` the index of its first row) and, at :meth:`finish`, the last partial
+        one; the chunk's memory is then reused.
 
     Attributes
     ----------
@@ -86,7 +87,7 @@ class Recorder:
     def __init__(self, names: Sequence[str], n_rows: int, path: str | PathLike | None = None,
                  blocks: Sequence[str] = (), points: int = 1,
                  columns: Sequence[int] | None = None,
-                 consumer: Callable[[np.ndarray], None] | None = None) -> None:
+                 consumer: Callable[[np.ndarray, int], None] | None = None) -> None:
         self.names = tuple(names)
         self.dtype = result_dtype(self.names)
         self.columns = None if columns is None else list(columns)
@@ -125,7 +126,7 @@ class Recorder:
             if not self._chunks:
                 self._chunks.append(np.full(shape, np.nan))
             elif index * self.chunk_rows > self._handed:
-                self.consumer(self._chunks[0])
+                self.consumer(self._chunks[0], self._handed)
                 self._handed += self.chunk_rows
             return self._chunks[0]
         while len(self._chunks) <= index:
@@ -140,7 +141,7 @@ class Recorder:
     def finish(self) -> None:
         """Hand the consumer the rows it has not had yet."""
         if self.consumer is not None and self._chunks and self.n > self._handed:
-            self.consumer(self._chunks[0][: self.n - self._handed])
+            self.consumer(self._chunks[0][: self.n - self._handed], self._handed)
             self._handed = self.n
 
     def result(self, point: int = 0, rows: int | None = None) -> np.ndarray:

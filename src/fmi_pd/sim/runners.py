@@ -76,6 +76,9 @@ class Runner:
     def __init__(self, name: str, k: int | None, states: tuple[int, int] | None) -> None:
         self.name, self.k, self.states = name, k, states
 
+    def prepare(self, staged: set[str]) -> None:
+        """Told, once the run is built, which blocks are evaluated at integrator stages."""
+
     def failed(self, exc: BaseException) -> BlockError:
         """`exc` tagged with this block's name (an error already tagged stays as it is)."""
         return exc if isinstance(exc, BlockError) else BlockError(self.name, exc)
@@ -125,6 +128,8 @@ class PythonRunner(Runner):
                                            for p in block.input_names])
         self.lo = run.slot[(name, block.output_names[0])] if block.output_names else 0
         self.hi = self.lo + len(block.output_names)
+        self.rows = run.values[self.lo:self.hi]  # a view: the block's output rows
+        self.n_outputs = len(block.output_names)
         x0 = np.asarray(block.initial_state(), dtype=float).reshape(-1)
         self.updates = bool(len(x0)) and k is not None
         if states is not None:
@@ -144,14 +149,13 @@ class PythonRunner(Runner):
 
     def _write(self, y: Any) -> None:
         """The outputs `y` (a ``(k, N)`` array, or one value per output) into their rows."""
-        rows = self.values[self.lo:self.hi]
-        if type(y) is np.ndarray and y.shape == rows.shape:
-            rows[...] = y
-            return
-        if len(y) != len(rows):
+        if len(y) != self.n_outputs:
             raise InputError(f"{type(self.block).__name__}.outputs returned {len(y)} values, "
-                             f"expected {len(rows)}")
-        for row, value in zip(rows, y):
+                             f"expected {self.n_outputs}")
+        if type(y) is np.ndarray:
+            self.rows[...] = y.reshape(self.n_outputs, -1)
+            return
+        for row, value in zip(self.rows, y):
             row[...] = value
 
     def _nothing(self, n: int, t: float) -> None:
@@ -180,10 +184,11 @@ class PythonRunner(Runner):
         if n % self.k == 0:
             try:
                 x = self.block.update(t, self.discrete, self.inputs())
-                rows = np.empty_like(self.discrete)
-                for row, value in zip(rows, x):
-                    row[...] = value
-                self.discrete = rows
+                if x is not self.discrete:
+                    rows = np.empty_like(self.discrete)
+                    for row, value in zip(rows, x):
+                        row[...] = value
+                    self.discrete = rows
             except Exception as exc:
                 raise self.failed(exc) from exc
 
@@ -217,6 +222,7 @@ class TimeTableRunner(Runner):
     def __init__(self, run: Stepper, name: str, block: Block) -> None:
         super().__init__(name, None, None)
         self.run, self.block = run, block
+        self.half = 2  # table entries per step: 2 when evaluated at the stages too
         self.rows = run.values[run.slot[(name, block.output_names[0])]:][
             :len(block.output_names)] if block.output_names else None
         self.t0, self.h = run.t0, run.h
@@ -225,10 +231,13 @@ class TimeTableRunner(Runner):
         if not block.output_names:
             self.evaluate = lambda n, t: None
 
+    def prepare(self, staged: set[str]) -> None:
+        self.half = 2 if self.name in staged else 1  # the grid only, unless stages need it
+
     def _chunk(self, j: int) -> None:
         self.first = j
-        half = (j + np.arange(2 * self.CHUNK + 1)) * 0.5
-        times = self.t0 + half * self.h
+        steps = (j + np.arange(self.half * self.CHUNK + 1)) * (1.0 / self.half)
+        times = self.t0 + steps * self.h
         table = np.asarray(self.block.outputs_at(times), dtype=float)
         if table.shape != (len(self.block.output_names), len(times)):
             raise InputError(f"{type(self.block).__name__}.outputs_at returned shape "
@@ -236,7 +245,7 @@ class TimeTableRunner(Runner):
         self.table = table
 
     def evaluate(self, n: int, t: float) -> None:
-        j = int(round((t - self.t0) * 2.0 / self.h))
+        j = int(round((t - self.t0) * self.half / self.h)) if n < 0 else n * self.half
         column = j - self.first
         if not 0 <= column < self.table.shape[1]:
             try:

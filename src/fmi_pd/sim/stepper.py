@@ -87,8 +87,10 @@ class Stepper:
         ``{block: [start values of point 0, of point 1, ...]}`` for FMU blocks whose points
         differ (their parameters), on top of the block's own start values.
     columns, consumer
-        Record only these columns and hand the rows to `consumer` chunk by chunk
-        (:class:`~fmi_pd.sim.results.Recorder`), instead of keeping every row.
+        Record only these columns and hand the rows to ``consumer(rows, first, limits)``
+        chunk by chunk, instead of keeping every row: `first` is the index of the chunk's
+        first row, ``limits[i]`` the number of rows that are point `i`'s own (fewer once it
+        stopped).
 
     Attributes
     ----------
@@ -104,7 +106,7 @@ class Stepper:
     def __init__(self, loop: Loop, n_steps: int, record_to: str | None = None,
                  points: int = 1, starts: Mapping[str, Sequence[Mapping[str, float]]] | None = None,
                  columns: Sequence[int] | None = None,
-                 consumer: Callable[[np.ndarray], None] | None = None) -> None:
+                 consumer: Callable[[np.ndarray, int, np.ndarray], None] | None = None) -> None:
         self.loop, self.n_steps, self.n_points = loop, n_steps, int(points)
         self.t0, self.h = loop.start_time, loop.step
         self.starts = dict(starts or {})
@@ -121,13 +123,16 @@ class Stepper:
                 self.slot[(name, port)] = len(self.slot) + 1
         names = loop.signal_names()
         self.values = np.zeros((len(names), self.n_points))
+        handed = None if consumer is None else \
+            (lambda rows, first: consumer(rows, first, self.row_limits()))
         self.recorder = Recorder(names, n_steps + 1, record_to, list(loop.blocks),
-                                 points=self.n_points, columns=columns, consumer=consumer)
+                                 points=self.n_points, columns=columns, consumer=handed)
         self._recorded = self.values if columns is None else None
         self._columns = None if columns is None else np.asarray(columns)
         self.active = self.recorder.active  # FMU runners set it to their block's index
         self.block_index = {name: i for i, name in enumerate(loop.blocks)}
         self.alive = np.ones(self.n_points, dtype=bool)
+        self.n_alive = self.n_points
         self.stops: dict[int, Stop] = {}
 
         # The continuous states of every block that has some, in block order.
@@ -159,8 +164,11 @@ class Stepper:
         self.cs = [r for r in runners if r.co_simulation]
         self.updating = [r for r in runners if r.updates]
         self.integrated = [r for r in runners if r.states is not None]
+        self.integrated_any = bool(self.integrated)
         self.stage_order = self._stage_blocks(order)
         staged = {r.name for r in self.stage_order}
+        for runner in runners:
+            runner.prepare(staged)
         for runner in self.me:
             runner.inputs_change_at_stages = any(
                 loop.sources[(runner.name, port)][0] in staged for port in runner.connected)
@@ -191,6 +199,13 @@ class Stepper:
         values = self.starts.get(name)
         return values[i] if values is not None else {}
 
+    def row_limits(self) -> np.ndarray:
+        """Per point, how many of the recorded rows are its own (all, while it runs)."""
+        limits = np.full(self.n_points, np.iinfo(np.int64).max)
+        for i, stop in self.stops.items():
+            limits[i] = stop.rows
+        return limits
+
     def stop_points(self, points: Sequence[int], block: str, t: float,
                     messages: Sequence[str], ended: Sequence[bool] | None = None) -> None:
         """Points `points` stopped in `block` at time `t` (of the step, or of one of its
@@ -203,6 +218,7 @@ class Stepper:
             if not self.alive[i]:
                 continue
             self.alive[i] = False
+            self.n_alive -= 1
             self.stops[i] = Stop(block, float(t), rows, messages[j],
                                  bool(ended[j]) if ended is not None else False)
             for runner in self.runners.values():
@@ -214,7 +230,7 @@ class Stepper:
         """Run phases 1-6 of :mod:`fmi_pd.sim.loop` for n = 0 .. N-1, then 1-3 at t_N (until
         every point stopped)."""
         t0, h, n_steps = self.t0, self.h, self.n_steps
-        values, recorder, alive = self.values, self.recorder, self.alive
+        values, recorder = self.values, self.recorder
         count, chunk_rows = recorder.counter, recorder.chunk_rows
         recorded, columns = self._recorded, self._columns
         data, base = recorder.chunk(0), 0
@@ -251,7 +267,7 @@ class Stepper:
                 else:
                     data[row] = recorded if columns is None else values[columns]
                 count.value = n + 1
-                if n == n_steps or not alive.any():
+                if n == n_steps or not self.n_alive:
                     break
                 for f in update:        # 4. discrete updates at sample hits
                     f(n, t)

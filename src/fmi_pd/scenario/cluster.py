@@ -1,0 +1,181 @@
+"""Where the batches of a check run: child processes of this process, or a Dask cluster.
+
+:func:`~fmi_pd.scenario.runs.check_points` hands its batches (lists of parameter points) to an
+executor, which calls ``done(k, exit)`` as batch ``k`` ends (an
+:class:`~fmi_pd.children.Exit`: its results, or why its process died):
+
+* :class:`LocalChildren`: each batch in a child process of this process, ``workers`` at a time;
+* :class:`DaskExecutor`: each batch a task on a ``dask.distributed`` cluster, a
+  ``LocalCluster`` of worker processes on this machine (:func:`dask_executor`) or an existing
+  cluster (``--scheduler tcp://HOST:PORT`` or ``DASK_SCHEDULER_ADDRESS``). Workers share no
+  filesystem: the FMU files travel as bytes (sent once to every worker) and are written and
+  extracted once per worker, named by their content hash. On the worker, each batch still
+  runs in a child process, so an FMU that crashes ends that batch, not the worker.
+
+The points, their results and verdicts do not depend on where they run: the same seed gives
+the same verdicts on one core, on two workers or on a cluster.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import logging
+import multiprocessing
+import os
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping, Sequence
+
+from fmi_pd.children import Exit, Interrupted, run_in_children
+from fmi_pd.design import GainForm
+from fmi_pd.errors import InputError
+from fmi_pd.fmi import extraction_root, set_extraction_root
+from fmi_pd.scenario.factories import plant_fmu_path, scenario_fmu
+from fmi_pd.scenario.format import Scenario
+
+__all__ = ["LocalChildren", "DaskExecutor", "dask_executor", "scheduler_address"]
+
+Done = Callable[[int, Exit], None]
+
+
+def _batch_job(scenario: Scenario, points: list, bounds: Mapping[str, float], unbounded: str,
+               gain: GainForm | None, extractions: str) -> list:
+    from fmi_pd.scenario.runs import _batch_in_child
+
+    return _batch_in_child(scenario, points, bounds, unbounded, gain, extractions)
+
+
+class LocalChildren:
+    """Batches in child processes of this process, `workers` at a time."""
+
+    def __init__(self, workers: int = 1) -> None:
+        self.workers = max(1, int(workers))
+
+    def run(self, scenario: Scenario, batches: Sequence[list], bounds: Mapping[str, float],
+            unbounded: str, gain: GainForm | None, timeout: float, done: Done) -> None:
+        jobs = [(scenario, b, dict(bounds), unbounded, gain, str(extraction_root()))
+                for b in batches]
+        run_in_children(_batch_job, jobs, workers=self.workers, timeout=timeout, done=done)
+
+
+# ----------------------------------------------------------------------------- Dask --
+
+def scheduler_address(option: str | None) -> str | None:
+    """The scheduler to use: the ``--scheduler`` option, else ``DASK_SCHEDULER_ADDRESS``,
+    else None (a local cluster)."""
+    address = option or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
+    if address is not None and "://" not in address:
+        raise InputError(f"--scheduler {address}: expected an address like tcp://HOST:PORT")
+    return address
+
+
+def _fmu_files(scenario: Scenario) -> dict[str, Path]:
+    """Every FMU the scenario names, by the name it uses (a built-in plant or a path)."""
+    files = {scenario.plant.fmu: plant_fmu_path(scenario)}
+    for name, table in scenario.blocks.items():
+        if table.get("type") == "FMU":
+            files[table["fmu"]] = scenario_fmu(scenario, table["fmu"], f"[blocks.{name}] fmu")
+    return files
+
+
+def _pointed(scenario: Scenario, paths: Mapping[str, str]) -> Scenario:
+    """`scenario` with every FMU it names replaced by the file `paths` gives for it."""
+    blocks = {name: ({**table, "fmu": paths[table["fmu"]]} if table.get("type") == "FMU"
+                     else table) for name, table in scenario.blocks.items()}
+    return replace(scenario, plant=replace(scenario.plant, fmu=paths[scenario.plant.fmu]),
+                   blocks=blocks)
+
+
+def _on_worker(files: Mapping[str, bytes], scenario: Scenario, points: list,
+               bounds: Mapping[str, float], unbounded: str, gain: GainForm | None,
+               timeout: float) -> Exit:
+    """A Dask task: write the FMUs into the worker's folder (once per content), then run
+    the batch in a child process of the worker."""
+    from distributed import get_worker
+
+    folder = Path(get_worker().local_directory) / "fmi-pd"
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for name, data in files.items():
+        path = folder / f"{hashlib.sha256(data).hexdigest()}.fmu"
+        if not path.is_file():
+            partial = path.with_suffix(f".{os.getpid()}.part")
+            partial.write_bytes(data)
+            os.replace(partial, path)
+        paths[name] = str(path)
+    extractions = folder / "extracted"
+    extractions.mkdir(exist_ok=True)
+    set_extraction_root(extractions)  # the worker's folder: Dask removes it with the worker
+    # A worker started by a nanny is a daemonic process, which multiprocessing would not let
+    # have children; the batch's child is ended by run_in_children on every path, so it
+    # cannot outlive the worker.
+    multiprocessing.current_process()._config["daemon"] = False
+    (ended,) = run_in_children(_batch_job, [(_pointed(scenario, paths), points, dict(bounds),
+                                             unbounded, gain, str(extractions))],
+                               timeout=timeout)
+    return ended
+
+
+class DaskExecutor:
+    """Batches as tasks of a ``dask.distributed`` client; results stream back as they finish.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    """
+
+    def __init__(self, client: Any) -> None:
+        self.client = client
+        self._files: dict[tuple, Any] = {}
+
+    def _scattered(self, scenario: Scenario) -> Any:
+        files = _fmu_files(scenario)
+        key = tuple(sorted((k, str(v), v.stat().st_mtime_ns) for k, v in files.items()))
+        if key not in self._files:
+            data = {name: path.read_bytes() for name, path in files.items()}
+            self._files[key] = self.client.scatter(data, broadcast=True)
+        return self._files[key]
+
+    def run(self, scenario: Scenario, batches: Sequence[list], bounds: Mapping[str, float],
+            unbounded: str, gain: GainForm | None, timeout: float, done: Done) -> None:
+        from distributed import as_completed
+
+        files = self._scattered(scenario)
+        futures = {self.client.submit(_on_worker, files, scenario, b, dict(bounds), unbounded,
+                                      gain, timeout, pure=False): k
+                   for k, b in enumerate(batches)}
+        try:
+            for future in as_completed(list(futures)):
+                k = futures[future]
+                try:
+                    ended = future.result()
+                except Exception as exc:  # the worker itself died (killed, out of memory)
+                    ended = Exit("died", None, f"the Dask task failed: {exc}")
+                done(k, ended)
+        except KeyboardInterrupt:
+            self.client.cancel(list(futures))
+            raise Interrupted([]) from None
+
+
+@contextlib.contextmanager
+def dask_executor(scheduler: str | None, workers: int) -> Iterator[DaskExecutor]:
+    """A :class:`DaskExecutor` on the cluster at `scheduler`, or on a ``LocalCluster`` of
+    `workers` worker processes on 127.0.0.1 (no dashboard), closed on every exit path."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    with dask.config.set({"distributed.worker.daemon": False,
+                          "distributed.scheduler.work-stealing": True}):
+        if scheduler is not None:
+            try:
+                client = Client(scheduler, timeout="20s")
+            except OSError as exc:
+                raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+            with client:
+                yield DaskExecutor(client)
+            return
+        with LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
+                          host="127.0.0.1", dashboard_address=None,
+                          silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+            yield DaskExecutor(client)
