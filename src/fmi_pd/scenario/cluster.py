@@ -161,7 +161,8 @@ class DaskExecutor:
 @contextlib.contextmanager
 def dask_executor(scheduler: str | None, workers: int) -> Iterator[DaskExecutor]:
     """A :class:`DaskExecutor` on the cluster at `scheduler`, or on a ``LocalCluster`` of
-    `workers` worker processes on 127.0.0.1 (no dashboard), closed on every exit path."""
+    `workers` worker processes on 127.0.0.1 (its HTTP server on a free port of 127.0.0.1),
+    closed on every exit path."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -176,6 +177,6 @@ def dask_executor(scheduler: str | None, workers: int) -> Iterator[DaskExecutor]
                 yield DaskExecutor(client)
             return
         with LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
-                          host="127.0.0.1", dashboard_address=None,
+                          host="127.0.0.1", dashboard_address="127.0.0.1:0",
                           silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
             yield DaskExecutor(client)
