@@ -27,7 +27,7 @@ def test_dymola_edrive_loop_designs_simulates_and_checks(capsys):
     scenario = TEST_SCENARIOS / "edrive_pd.toml"
     assert main(["check", str(scenario), "--workers", "2"]) == 0
     out = capsys.readouterr().out
-    assert "2 runs" in out and out.count("PASS") == 2
+    assert "2 points" in out and out.count("PASS") == 2
 
 
 @needs_shared

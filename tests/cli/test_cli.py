@@ -17,7 +17,7 @@ def test_check_over_the_box_passes_and_exits_0(tmp_path, capsys):
     junit = tmp_path / "junit.xml"
     assert main(["check", str(path), "--junit", str(junit), "--workers", "2"]) == 0
     out = capsys.readouterr().out
-    assert "4 runs" in out and "PASS tracking" in out
+    assert "4 points" in out and "PASS tracking" in out
     assert 'failures="0"' in junit.read_text()
 
 

@@ -312,11 +312,12 @@ class FMURunner(Runner):
 
     def prepare(self, staged: set[str]) -> None:
         """A CS plant stepped at every step, whose outputs do not feed through and that has
-        no Jacobian outputs, needs one call per step when nothing is integrated between its
-        inputs and its step: set the inputs, ``doStep``, get the outputs (those of the next
-        communication point, which is when the master reads them)."""
+        no Jacobian outputs, needs one call per step when it is the loop's only CS FMU and
+        nothing is integrated between its inputs and its step: set the inputs, ``doStep``, get
+        the outputs (those of the next communication point, which is when the master reads
+        them). With other CS FMUs, all inputs must be set before any step, as phase 5 does."""
         if (not self.me and self.k is None and not self.feeds_through and self.jacobian is None
-                and not self.run.integrated_any):
+                and not self.run.integrated_any and len(self.run.cs) == 1):
             self._fused = True
             self._step_flags = SET_INPUTS | DO_STEP | GET_OUTPUTS
 

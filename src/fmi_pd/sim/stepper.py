@@ -127,7 +127,6 @@ class Stepper:
             (lambda rows, first: consumer(rows, first, self.row_limits()))
         self.recorder = Recorder(names, n_steps + 1, record_to, list(loop.blocks),
                                  points=self.n_points, columns=columns, consumer=handed)
-        self._recorded = self.values if columns is None else None
         self._columns = None if columns is None else np.asarray(columns)
         self.active = self.recorder.active  # FMU runners set it to their block's index
         self.block_index = {name: i for i, name in enumerate(loop.blocks)}
@@ -232,7 +231,7 @@ class Stepper:
         t0, h, n_steps = self.t0, self.h, self.n_steps
         values, recorder = self.values, self.recorder
         count, chunk_rows = recorder.counter, recorder.chunk_rows
-        recorded, columns = self._recorded, self._columns
+        columns = self._columns
         data, base = recorder.chunk(0), 0
         begin = [r.begin_step for r in self.me]
         evaluate = [r.evaluate for r in self.order]
@@ -262,10 +261,10 @@ class Stepper:
                 if row == chunk_rows:
                     base, row = n, 0
                     data = recorder.chunk(n // chunk_rows)
-                if single:
-                    data[row] = vector
+                if columns is not None:
+                    data[row] = values[columns, 0] if single else values[columns]
                 else:
-                    data[row] = recorded if columns is None else values[columns]
+                    data[row] = vector if single else values
                 count.value = n + 1
                 if n == n_steps or not self.n_alive:
                     break
