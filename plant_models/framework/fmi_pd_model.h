@@ -17,6 +17,14 @@
 /* Compute every derivative `der_x` and every output from time, states, inputs, parameters. */
 void model_equations(double time, Variables *v);
 
+/* Optional (model_support.c has a default that does nothing): called when a Co-Simulation
+   instance arrives at a communication point, at the end of initialization (`initialization`
+   1) and of every doStep (0), with the inputs it had over the step, before the outputs there
+   are computed. A model with sampled parts (an exported controller's PWM) latches its
+   discrete variables here (local states whose derivative is zero). Returns NULL, or why the
+   model cannot go on (the FMI call then fails with that message). */
+const char *model_communication_point(double time, Variables *v, int initialization);
+
 /* The role of a variable, from its table in model.toml. */
 typedef enum { KIND_PARAMETER, KIND_INPUT, KIND_STATE, KIND_DERIVATIVE, KIND_OUTPUT } VariableKind;
 

@@ -170,6 +170,26 @@ int allowed(const Instance *m, const char *function, int mask)
     return 1;
 }
 
+/* The default of a model without sampled parts (fmi_pd_model.h); a model that defines its
+   own takes precedence over this weak definition. */
+#if defined(__GNUC__) || defined(__clang__)
+__attribute__((weak))
+#endif
+const char *model_communication_point(double time, Variables *v, int initialization)
+{
+    (void)time;
+    (void)v;
+    (void)initialization;
+    return NULL;
+}
+
+/* The model's hook at a communication point; a refusal is an error of `function`. */
+static Status communication_point(Instance *m, const char *function, int initialization)
+{
+    const char *why = model_communication_point(m->s.time, &m->s.v, initialization);
+    return why == NULL ? OK : error(m, "%s: %s at t = %.17g", function, why, m->s.time);
+}
+
 /* ------------------------------------------------------------------ the equations -- */
 
 /* The error of a NaN or Inf of variable `vr` in `v` at `time`. */
@@ -274,6 +294,7 @@ Status exit_initialization(Instance *m, const char *function)
         return error(m, "%s: parameter 'solver_step' must be > 0, is %g", function,
                      m->s.v.solver_step);
     m->s.dirty = 1;
+    if (m->type == CO_SIMULATION && communication_point(m, function, 1) != OK) return Error;
     return update(m, function);
 }
 
@@ -581,7 +602,7 @@ Status do_step(Instance *m, const char *function, double t0, double h)
     }
     m->s.time = t0 + h;
     m->s.dirty = 1;
-    if (update(m, function) != OK) {
+    if (communication_point(m, function, 0) != OK || update(m, function) != OK) {
         m->s.state = ErrorState;
         return Error;
     }

@@ -24,7 +24,9 @@ from fmi_pd.fmi.archive import (
     extracted,
     extraction_root,
     inspect_fmu,
+    limits,
     set_extraction_root,
+    unsafe_entry,
 )
 from fmi_pd.fmi.binding import FMUBinaryBase, FMUInstanceBase, ValuesBuffer
 from fmi_pd.fmi.description import (
@@ -64,6 +66,7 @@ __all__ = [
     "initialize",
     "inspect_fmu",
     "is_real_scalar",
+    "limits",
     "load_binary",
     "open_fmu",
     "provides_directional_derivatives",
@@ -71,4 +74,5 @@ __all__ = [
     "read_description",
     "set_extraction_root",
     "state_names",
+    "unsafe_entry",
 ]

@@ -35,7 +35,8 @@ from lxml import etree
 from fmi_pd.errors import InputError
 
 __all__ = ["FMUArchive", "inspect_fmu", "extract_fmu", "extracted", "extraction_root",
-           "set_extraction_root", "library_path", "limits", "content_hash", "INTERFACES"]
+           "set_extraction_root", "library_path", "limits", "content_hash", "unsafe_entry",
+           "INTERFACES"]
 
 #: The FMI interfaces by the element that declares them in the model description.
 INTERFACES = ("ModelExchange", "CoSimulation")
@@ -111,8 +112,9 @@ class FMUArchive:
         return binary
 
 
-def _unsafe(info: zipfile.ZipInfo) -> str | None:
-    """Why extracting `info` would write outside the FMU's folder, or None if it would not."""
+def unsafe_entry(info: zipfile.ZipInfo) -> str | None:
+    """Why extracting `info` would write outside its archive's folder (zip slip), or None if
+    it would not; for FMUs and for the SSP archives that hold them."""
     name = info.filename.replace("\\", "/")
     path = PurePosixPath(name)
     if path.is_absolute() or (len(name) > 1 and name[1] == ":"):
@@ -152,7 +154,7 @@ def inspect_fmu(path: str | Path) -> FMUArchive:
                                  f"more than the limit of {max_bytes / 2**20:.0f} MiB "
                                  f"(FMI_PD_MAX_FMU_BYTES)")
             for info in infos:
-                reason = _unsafe(info)
+                reason = unsafe_entry(info)
                 if reason:
                     raise InputError(f"{path}: refused: entry {info.filename!r} {reason} "
                                      f"(it would extract outside the FMU's folder)")
