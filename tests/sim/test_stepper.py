@@ -1,5 +1,5 @@
 """The stepper (``fmi_pd.sim.stepper``): runs against independent solutions, the integrators,
-the grid, when an input reaches a block, sample times."""
+the grid, when an input reaches a block, sample times, the Jacobi master."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from fmi_pd.blocks import Constant, Expression, PDLaw
+from fmi_pd.blocks import Constant, DCMotor, Expression, PDLaw
 from fmi_pd.build import builtin_fmu
 from fmi_pd.errors import InputError
 from fmi_pd.sim import Block, FMUBlock, Loop
@@ -29,8 +29,9 @@ def pd(t, x):
     return G * (2 * A * A * e + 2 * A * de)
 
 
-def agv_pd_loop(kind: str, h: float, integrator: str = "rk4", start=None) -> Loop:
-    loop = Loop(step=h, integrator=integrator)
+def agv_pd_loop(kind: str, h: float, integrator: str = "rk4", start=None,
+                master: str = "gauss-seidel") -> Loop:
+    loop = Loop(step=h, integrator=integrator, master=master)
     loop.add("plant", FMUBlock(builtin_fmu("AGV"), kind, start=start))
     loop.add("ref", Expression(lambda t: (math.sin(t), math.cos(t)), ["r", "dr"]))
     loop.add("pd", PDLaw(a=A, G=G))
@@ -150,3 +151,66 @@ def test_sample_time_must_be_a_multiple_of_the_step():
     loop.connect("clock.t", "slow.u")
     with pytest.raises(InputError, match="block 'slow': sample_time"):
         loop.run(0.1)
+
+
+# ------------------------------------------------------------- the Jacobi master --
+
+def test_jacobi_cs_closed_loop_is_the_sampled_data_loop_one_step_late():
+    """Under the Jacobi master the law at t_n sees the plant at t_{n-1} (at t_0: at t_0):
+    u_n = C(t_n, x_{n-1}), held over [t_n, t_n + h]; the law's recorded outputs are those."""
+    h, stop = 0.01, 3.0
+    result = agv_pd_loop("CS", h, start={"solver_step": 1e-3}, master="jacobi").run(stop)
+    x, ys, us = np.zeros(2), [np.zeros(2)], []
+    previous = x
+    for n in range(round(stop / h)):
+        u = pd(n * h, previous)
+        us.append(u)
+        previous = x
+        x = solve_ivp(lambda t, z: agv_rhs(t, z, u), (n * h, (n + 1) * h), x, rtol=1e-12,
+                      atol=1e-12, method="DOP853").y[:, -1]
+        ys.append(x)
+    ys = np.array(ys)
+    error = np.abs(np.column_stack([result["plant.y"], result["plant.dy"]]) - ys).max()
+    assert error < 1e-9, error
+    np.testing.assert_allclose(result["pd.u"][:-1], us, rtol=0, atol=1e-8)
+    default = agv_pd_loop("CS", h, start={"solver_step": 1e-3}).run(stop)
+    assert np.abs(default["plant.y"] - result["plant.y"]).max() > 100 * error
+
+
+def test_the_default_master_is_gauss_seidel():
+    default = agv_pd_loop("CS", 1e-2).run(1.0)
+    named = agv_pd_loop("CS", 1e-2, master="gauss-seidel").run(1.0)
+    assert default.tobytes() == named.tobytes()
+
+
+def test_jacobi_integrates_python_states_with_the_plant_outputs_at_the_step_start():
+    """A DC motor (eq. A10) between law and plant: its force is a state, so nothing feeds
+    through from y to u and the plant runs the same under both masters (bit for bit: the
+    motor's stages see the FMU outputs of t_n in both); only the law's recorded outputs
+    are a step late under Jacobi, C(t_n, y_{n-1})."""
+    def loop(master: str) -> Loop:
+        loop = Loop(step=1e-3, master=master)
+        loop.add("plant", FMUBlock(builtin_fmu("AGV"), "CS"))
+        loop.add("ref", Expression(lambda t: (math.sin(t), math.cos(t)), ["r", "dr"]))
+        loop.add("pd", PDLaw(a=A, G=G))
+        loop.add("motor", DCMotor(R=20.0))
+        loop.connect(["ref.r", "ref.dr", "plant.y", "plant.dy"],
+                     ["pd.r", "pd.dr", "pd.y", "pd.dy"])
+        loop.connect(["pd.u", "plant.dy"], ["motor.v", "motor.dy"])
+        loop.connect("motor.u", "plant.u")
+        return loop
+
+    jacobi, default = loop("jacobi").run(2.0), loop("gauss-seidel").run(2.0)
+    for column in ("plant.y", "plant.dy", "motor.u"):
+        assert jacobi[column].tobytes() == default[column].tobytes(), column
+    late = [pd(t, (y, dy)) for t, y, dy in zip(default["time"][1:], default["plant.y"][:-1],
+                                               default["plant.dy"][:-1])]
+    np.testing.assert_allclose(jacobi["pd.u"][1:], late, rtol=0, atol=1e-9)
+    assert np.abs(jacobi["pd.u"] - default["pd.u"]).max() > 1e-3
+
+
+def test_jacobi_refuses_model_exchange_fmus():
+    with pytest.raises(InputError, match="master 'jacobi': block 'plant' is a Model Exchange FMU"):
+        agv_pd_loop("ME", 1e-3, master="jacobi").run(0.1)
+    with pytest.raises(InputError, match="master: must be one of"):
+        Loop(step=1e-3, master="newton")

@@ -15,10 +15,11 @@ from fmi_pd.sim.fmu_block import FMUBlock
 from fmi_pd.sim.loop import AlgebraicLoopError, Loop
 from fmi_pd.sim.results import SimulationError, read_csv, read_rows, write_csv
 from fmi_pd.sim.runners import BlockError
-from fmi_pd.sim.stepper import INTEGRATORS
+from fmi_pd.sim.stepper import INTEGRATORS, MASTERS
 
 __all__ = [
     "INTEGRATORS",
+    "MASTERS",
     "AlgebraicLoopError",
     "Block",
     "BlockError",

@@ -329,6 +329,18 @@ class FMURunner(Runner):
         except Exception as exc:
             raise self.failed(exc) from exc
 
+    def read_outputs(self, n: int, t: float) -> None:
+        """CS, Jacobi master: the outputs without setting the inputs first."""
+        if self.k is not None and n % self.k:
+            return
+        self.active.value = self.index
+        try:
+            self.outputs.get()
+            if self.jacobian is not None:
+                self._jacobian()
+        except Exception as exc:
+            raise self.failed(exc) from exc
+
     def _evaluate_plain(self, n: int, t: float) -> None:
         self.active.value = self.index
         try:

@@ -35,6 +35,32 @@ What happens at step n, exactly
 
 After the last step, 1-3 run once more at the stop time, so the result has ``N + 1`` rows.
 
+The Jacobi master (``master="jacobi"``)
+---------------------------------------
+The default above is Gauss-Seidel: the Python blocks (the controller) compute at ``t_n``
+from the FMUs' outputs at ``t_n``, ``u_n = C(t_n, y_n)``, before the plant steps. Most other
+masters (libcosim's fixed-step algorithm among them) are Jacobi: every FMU steps with the
+inputs it had at the start of the step, then all outputs are transferred. When such a
+master runs the loop exported by :mod:`fmi_pd.export` (the Python blocks as one
+Co-Simulation FMU, :mod:`fmi_pd.export.controller`), the controller sees the plant one step
+late: ``u_n = C(t_n, y_{n-1})``, with ``y_{-1} = y_0`` (the values propagated in
+initialization). With ``master="jacobi"`` this master does the same, and only this changes:
+
+* at ``n = 0`` phase 2 is as above (the initialization);
+* at ``n >= 1`` phase 2 first evaluates the Python blocks, in evaluation order, with the
+  FMU outputs still at their ``t_{n-1}`` values, then reads the CS FMUs' outputs at ``t_n``
+  without setting their inputs first (an FMU's outputs at ``t_n`` come from the inputs it
+  had over its step);
+* after phase 5 (the CS FMUs have their inputs), the blocks evaluated at integrator stages
+  are evaluated once more at ``t_n``, now with the FMU outputs at ``t_n``, so that the
+  continuous states of Python blocks (a DC motor) are integrated over ``[t_n, t_{n+1}]``
+  with the FMU outputs at the start of the step at every stage, as an FMU holding its
+  inputs over a step integrates its own.
+
+So the recorded Python outputs at ``t_n`` (``pd.u``, ``pd.e``, ...) are those computed from
+``y_{n-1}``, as the exported FMU reports them. Model Exchange FMUs are refused: the master
+integrates them stage by stage with the controller, so they have no step to be late by.
+
 A cycle in the graph of direct-feedthrough dependencies is an algebraic loop: ``run`` and
 ``order`` raise :class:`AlgebraicLoopError` naming the blocks (break it with a block whose
 outputs are states, e.g. a filter, or an explicit delay).
@@ -71,9 +97,9 @@ import numpy as np
 
 from fmi_pd.errors import InputError
 from fmi_pd.sim.block import Block, check_name
-from fmi_pd.sim.stepper import INTEGRATORS, Stepper, steps
+from fmi_pd.sim.stepper import INTEGRATORS, MASTERS, Stepper, steps
 
-__all__ = ["Loop", "AlgebraicLoopError", "INTEGRATORS"]
+__all__ = ["Loop", "AlgebraicLoopError", "INTEGRATORS", "MASTERS"]
 
 Ports = Union[str, Sequence[str]]
 
@@ -114,6 +140,9 @@ class Loop:
         ``t0``.
     integrator : {"rk4", "euler"}
         The fixed-step method for the continuous states of ME FMUs and Python blocks.
+    master : {"gauss-seidel", "jacobi"}
+        When the Python blocks see the FMUs' outputs: at the same step (default), or one step
+        late as under a Jacobi master (see the module docstring).
     blocks : mapping of str to block, optional
         Blocks to :meth:`add`, by name.
     connections : iterable of (source, destination), optional
@@ -121,13 +150,16 @@ class Loop:
     """
 
     def __init__(self, step: float, *, start_time: float = 0.0, integrator: str = "rk4",
-                 blocks: Mapping[str, Block] | None = None,
+                 master: str = "gauss-seidel", blocks: Mapping[str, Block] | None = None,
                  connections: Iterable[tuple[Ports, Ports]] = ()) -> None:
         if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
             raise InputError(f"step: must be a positive number, got {step!r}")
         if integrator not in INTEGRATORS:
             raise InputError(f"integrator: must be one of {INTEGRATORS}, got {integrator!r}")
+        if master not in MASTERS:
+            raise InputError(f"master: must be one of {MASTERS}, got {master!r}")
         self.step, self.start_time, self.integrator = float(step), float(start_time), integrator
+        self.master = master
         self.blocks: dict[str, Block] = {}
         self.sources: dict[tuple[str, str], tuple[str, str]] = {}  # (dst, port) -> (src, port)
         for name, block in (blocks or {}).items():
@@ -288,5 +320,6 @@ class Loop:
         self.close()
 
     def __repr__(self) -> str:
-        return (f"Loop(step={self.step:g}, blocks={list(self.blocks)}, "
+        master = "" if self.master == "gauss-seidel" else f", master={self.master!r}"
+        return (f"Loop(step={self.step:g}{master}, blocks={list(self.blocks)}, "
                 f"{len(self.sources)} connections)")

@@ -92,6 +92,10 @@ class Runner:
     def update(self, n: int, t: float) -> None:
         """Sampled blocks with states: the discrete update at a sample hit."""
 
+    def read_outputs(self, n: int, t: float) -> None:
+        """CS, under the Jacobi master: the outputs at ``t_n`` into the signal vector, from
+        the inputs the FMU had over its last step (none are set first)."""
+
     def set_inputs(self, n: int) -> None:
         """CS: the inputs computed at ``t_n`` reach the FMU."""
 

@@ -2,6 +2,11 @@
 
 The step loop is the timing that :mod:`fmi_pd.sim.loop` documents (phases 1-6 at every
 ``t_n = t0 + n h``); the runners (:mod:`fmi_pd.sim.runners`) do the work of each block.
+
+The Jacobi master is an option of the step loop and nothing else: two lists of calls that
+:meth:`Stepper.jacobi_calls` makes, the phase-2 list of the steps ``n >= 1`` and the
+re-evaluation before ``k1``; with the default master they are the usual phase-2 list and an
+empty one.
 """
 
 from __future__ import annotations
@@ -18,10 +23,12 @@ from fmi_pd.sim.runners import BlockError, Runner
 if TYPE_CHECKING:  # pragma: no cover
     from fmi_pd.sim.loop import Loop
 
-__all__ = ["Stepper", "INTEGRATORS", "steps"]
+__all__ = ["Stepper", "INTEGRATORS", "MASTERS", "steps"]
 
 #: The fixed-step integrators of continuous states.
 INTEGRATORS = ("rk4", "euler")
+#: The masters (:mod:`fmi_pd.sim.loop`): when the Python blocks see the FMUs' outputs.
+MASTERS = ("gauss-seidel", "jacobi")
 
 
 def steps(span: float, h: float, what: str, minimum: int = 1) -> int:
@@ -81,6 +88,12 @@ class Stepper:
                 if block.sample_time is not None:
                     k = steps(float(block.sample_time), self.h, f"block {name!r}: sample_time")
                 self.runners[name] = block.runner(self, name, k, layout.get(name))
+            me = [r.name for r in self.runners.values() if r.model_exchange]
+            if loop.master == "jacobi" and me:
+                raise InputError(f"master 'jacobi': block {me[0]!r} is a Model Exchange FMU, "
+                                 f"which the master integrates together with the other "
+                                 f"blocks (there is no step to be late by); use it as "
+                                 f"Co-Simulation")
         except BaseException:
             self.free()
             raise
@@ -117,6 +130,25 @@ class Stepper:
             todo += [(source[0], p) for p in loop.blocks[source[0]].feedthrough_inputs()]
         return [self.runners[n] for n in order if n in needed]
 
+    def jacobi_calls(self) -> tuple[list, list]:
+        """The two lists of calls by which the Jacobi master differs (:mod:`fmi_pd.sim.loop`).
+
+        Returns
+        -------
+        (held, restage)
+            `held`: phase 2 of the steps ``n >= 1``: the blocks that are not CS FMUs, in
+            evaluation order (they read the CS FMUs' outputs of ``t_{n-1}``, still in the
+            signal vector), then the CS FMUs' outputs at ``t_n`` read without setting their
+            inputs. `restage`: the stage blocks, evaluated again at ``t_n`` before ``k1``,
+            now with the CS outputs of ``t_n``. For the default master: the phase-2 list and
+            no calls.
+        """
+        if self.loop.master != "jacobi":
+            return [r.evaluate for r in self.order], []
+        held = [r.evaluate for r in self.order if not r.co_simulation]
+        held += [r.read_outputs for r in self.order if r.co_simulation]
+        return held, [r.evaluate for r in self.stage_order]
+
     # -- the steps ------------------------------------------------------------------------
     def simulate(self) -> np.ndarray:
         """Run phases 1-6 of :mod:`fmi_pd.sim.loop` for n = 0 .. N-1, then 1-3 at t_N."""
@@ -126,6 +158,7 @@ class Stepper:
         data, base = recorder.chunk(0), 0
         begin = [r.begin_step for r in self.me]
         evaluate = [r.evaluate for r in self.order]
+        held, restage = self.jacobi_calls()
         update = [r.update for r in self.updating]
         set_inputs = [r.set_inputs for r in self.cs]
         slopes = [r.derivatives for r in self.integrated]
@@ -141,7 +174,7 @@ class Stepper:
                 values[0] = t
                 for f in begin:         # 1. ME FMUs at (t_n, x_n)
                     f(n, t)
-                for f in evaluate:      # 2. outputs at t_n, in evaluation order
+                for f in (held if n else evaluate):  # 2. outputs at t_n, in evaluation order
                     f(n, t)
                 row = n - base          # 3. record (a new chunk when one is full)
                 if row == chunk_rows:
@@ -155,6 +188,8 @@ class Stepper:
                     f(n, t)
                 for f in set_inputs:    # 5. inputs reach the CS FMUs
                     f(n)
+                for f in restage:       # (Jacobi) stage blocks with the CS outputs of t_n
+                    f(n, t)
                 if integrate is not None:
                     for f in slopes:    # 5. inputs reach the ME FMUs; k1 at t_n
                         f(t, 0)
