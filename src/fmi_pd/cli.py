@@ -139,6 +139,22 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return EXIT_OK if box.passed else EXIT_FAILED
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from fmi_pd.files import output_folder
+    from fmi_pd.scenario.export_step import export_scenario
+    from fmi_pd.scenario.format import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    out = output_folder(args.out)
+    controller, ssp = export_scenario(scenario, out, fmi_version=args.fmi_version,
+                                      warn=lambda text: print(f"fmi-pd: warning: {text}",
+                                                              file=sys.stderr))
+    print(f"wrote {controller} (the controller, FMI {args.fmi_version} Co-Simulation)")
+    print(f"wrote {ssp} (SSP 1.0: the loop; its master is Jacobi: [scenario] master = "
+          f"\"jacobi\" reproduces it)")
+    return EXIT_OK
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from fmi_pd.progress import Progress
     from fmi_pd.scenario.reproduce import reproduce
@@ -214,6 +230,17 @@ def _parser() -> argparse.ArgumentParser:
                        help="wall-clock limit of each run and of the design (default: the "
                        "scenario's [scenario] timeout, 600 s)")
     check.set_defaults(run=_cmd_check)
+
+    export = commands.add_parser("export", help="write a scenario's controller as a "
+                                 "Co-Simulation FMU and its loop as an SSP 1.0 archive")
+    export.add_argument("scenario", help="a scenario .toml file")
+    export.add_argument("--out", default="results/export",
+                        help="output folder (default: results/export): <scenario>_controller.fmu "
+                        "and <scenario>.ssp")
+    export.add_argument("--fmi-version", choices=("2.0", "3.0"), default="2.0",
+                        help="FMI version of the controller FMU (default: 2.0; libcosim "
+                        "runs FMI 2.0 only)")
+    export.set_defaults(run=_cmd_export)
 
     reproduce = commands.add_parser("reproduce", help="run every shipped scenario, write REPORT.md")
     reproduce.add_argument("--out", default="results/reproduce", help="output folder")

@@ -109,3 +109,39 @@ def test_design_with_a_non_positive_a_is_refused(tmp_path, capsys):
     path = write_scenario(tmp_path, text, "app4_bad_a.toml")
     assert main(["design", str(path)]) == 2
     assert "[design] a: must be > 0" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------- export --
+
+def test_export_writes_the_controller_fmu_and_the_ssp(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["export", str(agv_scenario(tmp_path)), "--out", str(out),
+                 "--fmi-version", "3.0"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["agv.ssp", "agv_controller.fmu"]
+    printed = capsys.readouterr().out
+    assert f"wrote {out / 'agv_controller.fmu'}" in printed and "FMI 3.0" in printed
+    from fmi_pd.fmi import read_description
+
+    assert read_description(out / "agv_controller.fmu").fmiVersion.startswith("3.")
+
+
+@pytest.mark.parametrize("scenario, message", [
+    ("exA6.toml", r"exA6.toml \[blocks.dist\]: type 'Expression' cannot be exported"),
+    ("exA5.toml", r"exA5.toml \[blocks.law\]: type 'SignLaw' cannot be exported"),
+])
+def test_export_of_what_cannot_be_exported_exits_2_writing_nothing(tmp_path, capsys,
+                                                                   scenario, message):
+    out = tmp_path / "out"
+    assert main(["export", str(SCENARIOS / scenario), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err), err
+    assert err.count("\n") == 1
+    assert list(out.iterdir()) == []
+
+
+def test_master_must_be_gauss_seidel_or_jacobi(tmp_path, capsys):
+    path = agv_scenario(tmp_path)
+    path.write_text(path.read_text().replace("[scenario]\n", '[scenario]\nmaster = "newton"\n'))
+    assert main(["simulate", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert ("[scenario] master: must be one of gauss-seidel, jacobi, got 'newton'"
+            in capsys.readouterr().err)

@@ -13,6 +13,10 @@ their ranges, and the parameter values of a run. In TOML::
     [plant.uncertain]
     "inertia.J" = [0.0015, 0.0025]
 
+A plant made of several connected FMUs is an SSP file instead of ``fmu``
+(``ssp = "system.ssp"``, see :mod:`fmi_pd.scenario.factories`); its names are then
+``"component.variable"`` (``u = ["emachine.U"]``, ``"edrive.inertia.J" = [...]``).
+
 :func:`check_mapping` holds a mapping against the model description and names the first
 variable that is missing or has the wrong causality or type; :func:`propose_mapping` drafts
 one from a model description for the user to edit (``fmi-pd map``).
@@ -34,13 +38,13 @@ __all__ = ["PlantMapping", "mapping_from_table", "check_mapping", "propose_mappi
 
 # inputs that by their name are disturbances (d of eq. 1, an operator's force Fe of eq. 74)
 _DISTURBANCE = re.compile(r"d\d*|dist\w*|disturbance\w*|Fe\d*|F_e\d*")
-_KEYS = {"fmu", "u", "d", "y", "dy", "jacobian", "gravity", "uncertain", "parameters",
+_KEYS = {"fmu", "ssp", "u", "d", "y", "dy", "jacobian", "gravity", "uncertain", "parameters",
          "feedthrough"}
 
 
 @dataclass(frozen=True)
 class PlantMapping:
-    """A plant FMU and the roles of its variables in eq. 1."""
+    """A plant FMU (or an SSP of several) and the roles of its variables in eq. 1."""
 
     fmu: str
     u: tuple[str, ...]
@@ -53,6 +57,7 @@ class PlantMapping:
     parameters: Mapping[str, float] = field(default_factory=dict)
     feedthrough: bool | None = None
     where: str = "[plant]"
+    ssp: str = ""  # instead of fmu: an SSP file; the names are "component.variable"
 
     @property
     def m(self) -> int:
@@ -77,9 +82,13 @@ def mapping_from_table(table: Table | Mapping, where: str = "[plant]") -> PlantM
         table = Table(table, "", where.strip("[]")) if isinstance(table, Mapping) else \
             Table(table, "", "plant")
     table.allow(_KEYS)
-    table.str("fmu")
-    if not table.get("fmu"):
-        raise table.error("fmu", "missing (an .fmu path or a built-in plant name)")
+    if "fmu" in table and "ssp" in table:
+        raise table.error("ssp", "give either fmu (one FMU) or ssp (a system of FMUs), not both")
+    key = "ssp" if "ssp" in table else "fmu"
+    table.str(key)
+    if not table.get(key):
+        raise table.error(key, "missing (an .fmu path or a built-in plant name, or ssp: an "
+                               ".ssp file)")
     feedthrough = table.bool("feedthrough", None)
     u, y, dy = (table.strings(k) for k in ("u", "y", "dy"))
     if not u:
@@ -92,7 +101,8 @@ def mapping_from_table(table: Table | Mapping, where: str = "[plant]") -> PlantM
     if jacobian and len(jacobian) != len(y) ** 2:
         raise table.error("jacobian", f"{len(jacobian)} names, {len(y) ** 2} needed "
                                       f"(m*m, row-major)")
-    return PlantMapping(fmu=table.str("fmu"), u=u, y=y, dy=dy, d=table.strings("d"),
+    return PlantMapping(fmu=table.str("fmu", ""), ssp=table.str("ssp", ""), u=u, y=y, dy=dy,
+                        d=table.strings("d"),
                         jacobian=jacobian, gravity=table.strings("gravity"),
                         uncertain=table.intervals_by_name("uncertain"),
                         parameters=table.numbers_by_name("parameters"),

@@ -4,6 +4,7 @@
 * :mod:`~fmi_pd.scenario.expressions`: the small safe expression language;
 * :mod:`~fmi_pd.scenario.factories`: the loop of a scenario (plant, reference, blocks, wiring);
 * :mod:`~fmi_pd.scenario.design_step`: the design (eq. 2, Theorem 2) of a scenario;
+* :mod:`~fmi_pd.scenario.export_step`: its controller as an FMU, its loop as an SSP;
 * :mod:`~fmi_pd.scenario.checks`: verdicts of a run, the worst case over the box;
 * :mod:`~fmi_pd.scenario.runs`: one run, runs over the uncertain parameter box;
 * :mod:`~fmi_pd.scenario.pipeline`: design if needed, run, CSV, figures: what ``simulate``,

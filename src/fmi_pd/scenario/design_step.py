@@ -213,6 +213,12 @@ def design_scenario(scenario: Scenario | str, majorant: bool = True) -> DesignRe
     spec = scenario.design
     if spec is None:
         raise InputError(f"{scenario.path}: no [design] table")
+    if scenario.plant.ssp:
+        return _uncertified(scenario, f"{scenario.plant.ssp}: the plant is a system of FMUs "
+                                      f"(an SSP): the design needs F and f of eq. 1 from one "
+                                      f"Model Exchange FMU, so Theorem 2's bound cannot be "
+                                      f"certified for it; simulate it and check it against a "
+                                      f"stated bound in [[check]] instead")
     fmu = plant_fmu_path(scenario)
     cs_state = _cs_only(fmu)
     if cs_state == "can":

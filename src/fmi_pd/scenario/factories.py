@@ -4,11 +4,41 @@
 into a :class:`~fmi_pd.sim.Loop`: the plant (block ``plant``) from the ``[plant]`` mapping,
 the reference (block ``ref``) from ``[reference]`` (eq. 19, Remark 1), each ``[blocks.NAME]``
 from its ``type`` and keys, and the ``[connect]`` table.
+
+A plant of several FMUs: ``[plant] ssp``
+----------------------------------------
+``ssp = "system.ssp"`` (instead of ``fmu``; an ``.ssp`` archive, a folder with its
+``SystemStructure.ssd``, or an ``.ssd`` file, relative to the scenario) loads a plant made of
+connected FMUs as a tool wrote it (OMSimulator, Dymola, System Composer, fmi-pd's
+``export``), read by :func:`fmi_pd.export.ssp.read_ssp`, which refuses what it does not
+support naming the element (nested systems, signal dictionaries, parameter mappings, ...).
+
+* Each ``ssd:Component`` is a block of the loop named as the component (instead of one
+  block ``plant``), connected as the SSP connects them; its start values are the SSP's
+  parameter values for it, then the ``[plant]`` ``parameters`` and ``start`` for it.
+* The names of ``[plant]`` (``u``, ``d``, ``y``, ``dy``, ``jacobian``, ``gravity``, the keys of
+  ``parameters``, ``uncertain`` and ``start``) are ``"component.variable"``, split at the
+  first dot (a variable name may contain dots: ``"edrive.inertia.J"``). In ``u``, ``d``,
+  ``y``, ``dy`` a connector of the SSP's system may stand for the one component connector
+  it is connected to.
+* ``[connect]`` reaches the plant as before through ``plant.@u``, ``plant.@y``, ... and any
+  other variable as ``component.variable``; results have the columns
+  ``component.variable``.
+* The design cannot probe a system of FMUs (F and f of eq. 1 come from one Model Exchange
+  FMU), so with a ``[design]`` it states ``g`` and the checks state their bounds.
+
+An SSP archive is extracted once per content under the process's extraction folder
+(:func:`fmi_pd.fmi.extraction_root`).
 """
 
 from __future__ import annotations
 
+import os
 import re
+import shutil
+import tempfile
+import zipfile
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
@@ -36,13 +66,15 @@ from fmi_pd.design import (
     time_scaled,
 )
 from fmi_pd.errors import InputError
-from fmi_pd.fmi import read_description
-from fmi_pd.plant import check_mapping
+from fmi_pd.export.ssp import SystemStructure, read_ssp, safe_extract
+from fmi_pd.fmi import content_hash, extraction_root, read_description
+from fmi_pd.plant import PlantMapping, check_mapping
 from fmi_pd.scenario.expressions import parse_expression
 from fmi_pd.scenario.format import DesignSpec, ReferenceSpec, Scenario
 from fmi_pd.sim import FMUBlock, Loop
 
-__all__ = ["build_loop", "scenario_fmu", "plant_fmu_path", "make_reference", "spec_gain"]
+__all__ = ["build_loop", "scenario_fmu", "plant_fmu_path", "plant_fmus", "plant_system",
+           "plant_columns", "make_reference", "spec_gain"]
 
 
 
@@ -59,8 +91,130 @@ def scenario_fmu(scenario: Scenario, name: str, where: str) -> Path:
 
 
 def plant_fmu_path(scenario: Scenario) -> Path:
-    """The plant's FMU (see :func:`scenario_fmu`)."""
+    """The plant's FMU (see :func:`scenario_fmu`); a plant of several FMUs has none."""
+    if scenario.plant.ssp:
+        raise InputError(f"{scenario.path} [plant] ssp: the plant is a system of FMUs, not one "
+                         f"FMU")
     return scenario_fmu(scenario, scenario.plant.fmu, "[plant] fmu")
+
+
+def _extracted_ssp(path: Path) -> Path:
+    """The folder of the SSP archive `path` extracted, once per content (concurrent callers
+    extract into folders of their own; the first rename wins)."""
+    target = extraction_root() / f"ssp-{content_hash(path)}"
+    if target.is_dir():
+        return target
+    partial = Path(tempfile.mkdtemp(prefix=f".{target.name[:20]}-", dir=target.parent))
+    try:
+        with zipfile.ZipFile(path) as archive:
+            safe_extract(archive, partial)
+        try:
+            os.rename(partial, target)
+        except OSError:  # another process was first
+            if not target.is_dir():
+                raise
+            shutil.rmtree(partial, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    return target
+
+
+def plant_system(scenario: Scenario) -> SystemStructure:
+    """The system of a ``[plant] ssp``, each component's ``fmu`` a file (extracted)."""
+    path = scenario.resolve(scenario.plant.ssp)
+    if not path.exists():
+        raise InputError(f"{scenario.path} [plant] ssp: {scenario.plant.ssp!r}: no such file "
+                         f"or folder ({path})")
+    system = read_ssp(path)  # checks it all; refusals name this file and the element
+    if path.is_file() and zipfile.is_zipfile(path):
+        located = {c.name: c.fmu for c in read_ssp(_extracted_ssp(path)).components}
+        system = replace(system, components=tuple(replace(c, fmu=located[c.name])
+                                                  for c in system.components))
+    if system.parameters:
+        name = next(iter(system.parameters))
+        raise InputError(f"{path}: parameter {name!r} of the system's own connectors: not "
+                         f"supported (bind values to components)")
+    for component in system.components:
+        if component.implementation not in ("any", "CoSimulation", "ModelExchange"):
+            raise InputError(f"{path}: component {component.name!r}: implementation "
+                             f"{component.implementation!r} is not supported")
+        for key, value in component.parameters.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise InputError(f"{path}: component {component.name!r} parameter {key!r}: "
+                                 f"{type(value).__name__} values are not supported (fmi-pd "
+                                 f"sets Real values)")
+    return system
+
+
+def plant_fmus(scenario: Scenario) -> dict[str, Path]:
+    """The plant's FMUs by block name: ``{"plant": fmu}``, or one per SSP component."""
+    if scenario.plant.ssp:
+        return {c.name: c.fmu for c in plant_system(scenario).components}
+    return {"plant": plant_fmu_path(scenario)}
+
+
+def _system_aliases(system: SystemStructure) -> dict[str, str]:
+    """``connector -> "component.variable"`` for the system's own connectors that are
+    connected to exactly one component connector."""
+    ends: dict[str, list[str]] = {}
+    for c in system.connections:
+        if c.start_element is None and c.end_element is not None:
+            ends.setdefault(c.start_connector, []).append(f"{c.end_element}.{c.end_connector}")
+        elif c.end_element is None and c.start_element is not None:
+            ends.setdefault(c.end_connector, []).append(
+                f"{c.start_element}.{c.start_connector}")
+    return {name: found[0] for name, found in ends.items() if len(found) == 1}
+
+
+def _component_names(scenario: Scenario, system: SystemStructure
+                     ) -> tuple[PlantMapping, dict[str, float]]:
+    """The ``[plant]`` mapping and start values with every name as ``component.variable``
+    (system connectors replaced by the component connectors they stand for), checked
+    against the components' model descriptions."""
+    plant, where = scenario.plant, scenario.plant.where
+    components = [c.name for c in system.components]
+    aliases = _system_aliases(system)
+
+    def resolve(key: str, name: str, alias: bool) -> str:
+        component, dot, variable = name.partition(".")
+        if dot and variable and component in components:
+            return name
+        if alias and name in aliases:
+            return aliases[name]
+        raise InputError(f"{where} {key}: {name!r} is not 'component.variable' of the SSP "
+                         f"(components: {', '.join(components)})"
+                         + (" nor a connector of its system" if alias else ""))
+
+    lists = {key: tuple(resolve(key, n, key in ("u", "d", "y", "dy"))
+                        for n in getattr(plant, key))
+             for key in ("u", "d", "y", "dy", "jacobian", "gravity")}
+    named = {key: {resolve(key, n, False): v for n, v in getattr(plant, key).items()}
+             for key in ("parameters", "uncertain")}
+    start = {resolve("start", n, False): v for n, v in scenario.plant_start.items()}
+    resolved = replace(plant, **lists, **named)
+    for component in system.components:
+        prefix = f"{component.name}."
+
+        def mine(names):
+            return tuple(n[len(prefix):] for n in names if n.startswith(prefix))
+
+        part = PlantMapping(
+            fmu=str(component.fmu), **{key: mine(getattr(resolved, key)) for key in lists},
+            **{key: {n[len(prefix):]: v for n, v in getattr(resolved, key).items()
+                     if n.startswith(prefix)} for key in named},
+            where=f"{where} (SSP component {component.name!r})")
+        check_mapping(part, read_description(component.fmu))
+    return resolved, start
+
+
+def plant_columns(scenario: Scenario, names: Sequence[str]) -> list[str]:
+    """The result columns of the plant variables `names` of the ``[plant]`` lists:
+    ``plant.<name>``, or ``component.variable`` for a plant of several FMUs."""
+    if not scenario.plant.ssp:
+        return [f"plant.{n}" for n in names]
+    aliases = _system_aliases(plant_system(scenario))
+    return [aliases.get(n, n) for n in names]
 
 
 def _derivative(f: Callable[[np.ndarray], np.ndarray], h: float) -> Callable:
@@ -180,21 +334,26 @@ def _construct(where: str, cls, kwargs: Mapping[str, Any]):
         raise InputError(f"{where}: {message}") from None
 
 
-def _expand(loop: Loop, scenario: Scenario, port: str, inputs: bool) -> list[str]:
-    """``block.port`` to port names: mapping lists (``plant.@y``) and vectors (``pd.e``)."""
+_ROLES = ("u", "d", "y", "dy", "jacobian", "gravity")
+
+
+def _expand(loop: Loop, scenario: Scenario, port: str, inputs: bool,
+            roles: Mapping[str, Sequence[str]]) -> list[str]:
+    """``block.port`` to port names: mapping lists (``plant.@y``: `roles`, the ports of
+    each list of ``[plant]``) and vectors (``pd.e``)."""
     if "." not in port:
         raise InputError(f"{scenario.path} [connect]: {port!r} is not 'block.port'")
     block_name, name = port.split(".", 1)
+    if name.startswith("@"):
+        role = name[1:]
+        names = roles.get(role) if block_name == "plant" else None
+        if not names:
+            raise InputError(f"{scenario.path} [connect]: {port!r}: @{role} is not a list of [plant]")
+        return list(names)
     block = loop.blocks.get(block_name)
     if block is None:
         raise InputError(f"{scenario.path} [connect]: no block {block_name!r} "
                          f"(blocks: {', '.join(loop.blocks)})")
-    if name.startswith("@"):
-        role = name[1:]
-        names = getattr(scenario.plant, role, None) if block_name == "plant" else None
-        if not names:
-            raise InputError(f"{scenario.path} [connect]: {port!r}: @{role} is not a list of [plant]")
-        return [f"{block_name}.{n}" for n in names]
     ports = block.input_names if inputs else block.output_names
     if name in ports:
         return [port]
@@ -203,6 +362,45 @@ def _expand(loop: Loop, scenario: Scenario, port: str, inputs: bool) -> list[str
         return [f"{block_name}.{p}" for p in sorted(vector, key=lambda p: int(p[len(name):]))]
     raise InputError(f"{scenario.path} [connect]: block {block_name!r} has no "
                      f"{'input' if inputs else 'output'} {name!r} ({', '.join(ports)})")
+
+
+def _add_system(loop: Loop, scenario: Scenario) -> dict[str, list[str]]:
+    """Add the components of a ``[plant] ssp`` as blocks, connected as the SSP connects
+    them; returns the ports of each list of ``[plant]`` (``component.variable``)."""
+    system = plant_system(scenario)
+    mapping, start = _component_names(scenario, system)
+    readable = [*mapping.y, *mapping.dy, *mapping.jacobian, *mapping.gravity]
+    for component in system.components:
+        if component.name == "ref" or component.name in scenario.blocks:
+            taken = "[reference]" if component.name == "ref" else f"[blocks.{component.name}]"
+            raise InputError(f"{system.source}: component {component.name!r}: the name is "
+                             f"taken by {taken} of {scenario.path}")
+        prefix = f"{component.name}."
+
+        def mine(values: Mapping[str, float]) -> dict[str, float]:
+            return {k[len(prefix):]: float(v) for k, v in values.items() if k.startswith(prefix)}
+
+        md = read_description(component.fmu)
+        outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+        outputs += [n[len(prefix):] for n in readable
+                    if n.startswith(prefix) and n[len(prefix):] not in outputs]
+        kind = {"CoSimulation": "CS", "ModelExchange": "ME"}.get(component.implementation,
+                                                                 scenario.plant_kind)
+        values = {**{k: float(v) for k, v in component.parameters.items()},
+                  **mine(mapping.parameters), **mine(start)}
+        loop.add(component.name, FMUBlock(component.fmu, kind, start=values, outputs=outputs,
+                                          feedthrough=mapping.feedthrough))
+    for c in system.connections:
+        if c.start_element is None or c.end_element is None:
+            continue  # the system's own connectors: aliases of the [plant] names
+        start_port, end_port = f"{c.start_element}.{c.start_connector}", \
+            f"{c.end_element}.{c.end_connector}"
+        try:
+            loop.connect(start_port, end_port)
+        except InputError as exc:
+            raise InputError(f"{system.source}: connection {start_port} -> {end_port}: {exc} "
+                             f"(fmi-pd connects Real variables)") from None
+    return {role: list(getattr(mapping, role)) for role in _ROLES}
 
 
 def build_loop(scenario: Scenario, gain: GainForm | None = None) -> Loop:
@@ -215,25 +413,29 @@ def build_loop(scenario: Scenario, gain: GainForm | None = None) -> Loop:
         The designed gain (:attr:`DesignReport.gain`) of the PD law in a scenario with a
         ``[design]``; by default the one the ``[design]`` table states (:func:`spec_gain`).
     """
-    loop = Loop(step=scenario.step, integrator=scenario.integrator)
+    loop = Loop(step=scenario.step, integrator=scenario.integrator, master=scenario.master)
     plant = scenario.plant
-    readable = [*plant.y, *plant.dy, *plant.jacobian, *plant.gravity]
-    fmu = plant_fmu_path(scenario)
-    md = read_description(fmu)
-    check_mapping(plant, md)
-    outputs = [v.name for v in md.modelVariables if v.causality == "output"]
-    outputs += [n for n in readable if n not in outputs]
-    start = {**plant.parameters, **scenario.plant_start}
-    loop.add("plant", FMUBlock(fmu, scenario.plant_kind, start=start, outputs=outputs,
-                               feedthrough=plant.feedthrough))
+    if plant.ssp:
+        roles = _add_system(loop, scenario)
+    else:
+        readable = [*plant.y, *plant.dy, *plant.jacobian, *plant.gravity]
+        fmu = plant_fmu_path(scenario)
+        md = read_description(fmu)
+        check_mapping(plant, md)
+        outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+        outputs += [n for n in readable if n not in outputs]
+        start = {**plant.parameters, **scenario.plant_start}
+        loop.add("plant", FMUBlock(fmu, scenario.plant_kind, start=start, outputs=outputs,
+                                   feedthrough=plant.feedthrough))
+        roles = {role: [f"plant.{n}" for n in getattr(plant, role)] for role in _ROLES}
     if scenario.reference is not None:
         loop.add("ref", ReferenceSignal(make_reference(scenario.reference, plant.m), plant.m))
     for name, table in scenario.blocks.items():
         loop.add(name, _block(name, table, scenario, gain))
     for target, source in scenario.connect.items():
-        targets = _expand(loop, scenario, target, inputs=True)
+        targets = _expand(loop, scenario, target, True, roles)
         sources = [p for s in ([source] if isinstance(source, str) else source)
-                   for p in _expand(loop, scenario, s, inputs=False)]
+                   for p in _expand(loop, scenario, s, False, roles)]
         if len(sources) != len(targets):
             raise InputError(f"{scenario.path} [connect] {target!r}: {len(targets)} inputs but "
                              f"{len(sources)} sources")

@@ -11,9 +11,10 @@ report (``[paper]``)::
     paper = "eqs. 77-78, Figures 36-38"
     stop_time = 20.0
     step = 1e-3
+    # master = "jacobi"      # the controller sees y one step late, as libcosim's master
 
     [plant]
-    fmu = "ScalarTV"
+    fmu = "ScalarTV"         # or ssp = "system.ssp": several FMUs, names "component.variable"
     u = ["u"]
     y = ["y"]
     dy = ["dy"]
@@ -68,8 +69,8 @@ REFERENCE_KINDS = ("expression", "bessel", "spline", "constant")
 DESIGN_FORMS = ("identity", "diagonal", "jacobian_transpose", "jacobian_inverse", "constant",
                 "nominal_inverse", "pseudo_inverse")
 _TOP = {"scenario", "plant", "reference", "blocks", "connect", "design", "check", "paper"}
-_SCENARIO = {"title", "paper", "stop_time", "step", "integrator", "seed", "description",
-             "timeout"}
+_SCENARIO = {"title", "paper", "stop_time", "step", "integrator", "master", "seed",
+             "description", "timeout"}
 _REFERENCE = {"kind", "r", "dr", "ddr", "times", "values", "omega_b", "degree", "value",
               "time_scale", "left_extension", "left_start"}
 _DESIGN = {"form", "weights", "G0", "g", "a", "region", "samples", "seed", "rho_max", "n_rho",
@@ -153,6 +154,7 @@ class Scenario:
     checks: tuple[Check, ...]
     paper_values: Mapping[str, float]
     timeout: float = 600.0  # wall-clock limit of one run [s]
+    master: str = "gauss-seidel"  # or "jacobi": the controller sees y one step late
 
     @property
     def name(self) -> str:
@@ -348,6 +350,7 @@ def scenario_from_dict(data: Mapping, path: Path) -> Scenario:
         path=path, title=head.str("title", path.stem), paper=head.str("paper", ""),
         stop_time=stop_time, step=step,
         integrator=head.str("integrator", "rk4", ("rk4", "euler")),
+        master=head.str("master", "gauss-seidel", ("gauss-seidel", "jacobi")),
         seed=head.int("seed", 0, minimum=0),
         plant=plant, plant_kind=kind, plant_start=start, reference=reference,
         blocks=_blocks(top), connect=dict(connect_table.data), design=design, checks=checks,

@@ -21,6 +21,7 @@ from fmi_pd.fmi import extraction_root, set_extraction_root
 from fmi_pd.plots import plot_majorant, plot_run
 from fmi_pd.scenario.checks import CheckOutcome, worst_case
 from fmi_pd.scenario.design_step import DesignReport, design_scenario
+from fmi_pd.scenario.factories import plant_columns
 from fmi_pd.scenario.format import Scenario
 from fmi_pd.scenario.runs import RunResult, RunsInterrupted, run_box, run_points, scenario_fmus
 from fmi_pd.sim import write_csv
@@ -81,7 +82,8 @@ def design_if_needed(scenario: Scenario, timeout: float | None = None) -> Design
     except Interrupted:
         raise RunsInterrupted([]) from None
     if not ended.ok:
-        raise ended.error(f"{scenario.path}: the design (probing {scenario.plant.fmu})")
+        raise ended.error(f"{scenario.path}: the design (probing "
+                          f"{scenario.plant.fmu or scenario.plant.ssp})")
     return ended.value
 
 
@@ -127,7 +129,7 @@ def write_outputs(outcome: ScenarioOutcome, out_dir: str | Path, csv: bool = Tru
     if figures:
         files.append(plot_run(run.result, scenario.title, out / f"{stem}.png",
                               design.e_bound if design else None,
-                              [f"plant.{n}" for n in scenario.plant.y]))
+                              plant_columns(scenario, scenario.plant.y)))
         if design is not None and design.curve is not None:
             files.append(plot_majorant(design, out / f"{scenario.name}_majorant.png"))
     outcome.files += files

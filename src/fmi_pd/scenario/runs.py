@@ -26,7 +26,7 @@ from fmi_pd.design import GainForm
 from fmi_pd.errors import InputError
 from fmi_pd.fmi import extraction_root, read_archive, set_extraction_root
 from fmi_pd.scenario.checks import CheckOutcome, evaluate_checks, failed_checks
-from fmi_pd.scenario.factories import build_loop, plant_fmu_path, scenario_fmu
+from fmi_pd.scenario.factories import build_loop, plant_fmus, scenario_fmu
 from fmi_pd.scenario.format import Scenario, load_scenario
 from fmi_pd.sim import FMUBlock, SimulationError, read_rows
 
@@ -128,9 +128,10 @@ def _blame_non_finite(loop: Any, error: SimulationError) -> str:
 
 
 def scenario_fmus(scenario: Scenario) -> list[Path]:
-    """Every FMU the scenario names (the plant and the FMU blocks), each through the archive
-    checks (:func:`~fmi_pd.fmi.read_archive`): a refused one raises here, before any run."""
-    paths = [plant_fmu_path(scenario)]
+    """Every FMU the scenario names (the plant, or the components of its SSP, and the FMU
+    blocks), each through the archive checks (:func:`~fmi_pd.fmi.read_archive`): a refused
+    one raises here, before any run."""
+    paths = list(plant_fmus(scenario).values())
     for name, table in scenario.blocks.items():
         if table.get("type") == "FMU":
             fmu = table.get("fmu")
