@@ -317,7 +317,8 @@ class FMURunner(Runner):
         the outputs (those of the next communication point, which is when the master reads
         them). With other CS FMUs, all inputs must be set before any step, as phase 5 does."""
         if (not self.me and self.k is None and not self.feeds_through and self.jacobian is None
-                and not self.run.integrated_any and len(self.run.cs) == 1):
+                and not self.run.integrated_any and len(self.run.cs) == 1
+                and self.run.loop.master != "jacobi"):
             self._fused = True
             self._step_flags = SET_INPUTS | DO_STEP | GET_OUTPUTS
 
@@ -388,6 +389,17 @@ class FMURunner(Runner):
             return  # held, or already read by the last step's call
         try:
             self._call(self._evaluate_flags, t)
+            if self.jacobian is not None:
+                self._jacobian()
+        except Exception as exc:
+            raise self.failed(exc) from exc
+
+    def read_outputs(self, n: int, t: float) -> None:
+        """CS, Jacobi master: the outputs without setting the inputs first."""
+        if self.k is not None and n % self.k:
+            return
+        try:
+            self._call(GET_OUTPUTS, t)
             if self.jacobian is not None:
                 self._jacobian()
         except Exception as exc:
