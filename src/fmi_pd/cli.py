@@ -85,8 +85,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     print(f"wrote {csv} ({len(run.result)} rows)")
     for figure in figures:
         print(f"wrote {figure}")
+    for note in run.notes:
+        print(f"note: {note}")
     for check in run.checks:
         print(check.describe())
+    if run.ended:
+        print(f"{run.ended}: the run ended there (its {len(run.result)} rows are in {csv})")
     if run.error:
         print(f"fmi-pd: {run.error} (the {len(run.result)} rows before it are in {csv})",
               file=sys.stderr)
@@ -129,9 +133,13 @@ def _cmd_check(args: argparse.Namespace) -> int:
         print(f"design: no Theorem 2 bound: {design.message}")
     print(f"{scenario.name}: {len(box.runs)} runs (vertices of the uncertain box"
           f"{f' + {args.samples} samples' if args.samples else ''})")
+    for note in box.runs[0].notes if box.runs else ():
+        print(f"  note: {note}")
     for outcome, run in box.worst():
         print(f"  {outcome.describe()}; worst case at {run.parameters or 'nominal'}")
     for run in box.runs:
+        if run.ended:
+            print(f"  run at {run.parameters or 'nominal'} ended early: {run.ended}")
         if run.error:
             print(f"  run at {run.parameters or 'nominal'} stopped: {run.error.splitlines()[0]}")
     if junit is not None:

@@ -6,7 +6,8 @@ exports:
 * :mod:`~fmi_pd.fmi.archive`: the archive checks (:func:`inspect_fmu`) and the checked
   extraction (:func:`extract_fmu`);
 * :mod:`~fmi_pd.fmi.description`: the one cached, validated read of ``modelDescription.xml``
-  per FMU (:func:`read_description`);
+  per FMU (:func:`read_description`), and what the variables of an FMU are (its scalars and
+  the elements of its arrays, :func:`elements`; states, aliases, interfaces);
 * :mod:`~fmi_pd.fmi.session`: :func:`load_binary` and :func:`open_fmu`, the one dispatch on
   FMI version and interface, and :func:`initialize` / :func:`handle_event`, the one
   initialization and event iteration of both interfaces;
@@ -26,20 +27,37 @@ from fmi_pd.fmi.archive import (
     inspect_fmu,
     set_extraction_root,
 )
-from fmi_pd.fmi.binding import FMUBinaryBase, FMUInstanceBase, ValuesBuffer
+from fmi_pd.fmi.binding import (
+    FMUBinaryBase,
+    FMUInstanceBase,
+    NumericValues,
+    TerminateRequested,
+    ValuesBuffer,
+)
 from fmi_pd.fmi.description import (
+    NUMERIC_TYPES,
     REAL_TYPES,
+    Element,
+    aliases,
+    derivative_names,
+    distinct,
+    element_names,
+    elements,
+    find_element,
+    interfaces,
     is_real_scalar,
+    n_event_indicators,
+    n_states,
     provides_directional_derivatives,
     read_archive,
     read_description,
+    shape,
     state_names,
 )
 from fmi_pd.fmi.fmi2 import FMIError
 from fmi_pd.fmi.info import describe_fmu
 from fmi_pd.fmi.session import (
     INTERFACES,
-    TerminateRequested,
     handle_event,
     initialize,
     load_binary,
@@ -47,28 +65,41 @@ from fmi_pd.fmi.session import (
 )
 
 __all__ = [
+    "Element",
     "FMIError",
     "FMUArchive",
     "FMUBinaryBase",
     "FMUInstanceBase",
     "INTERFACES",
+    "NUMERIC_TYPES",
+    "NumericValues",
     "REAL_TYPES",
     "TerminateRequested",
     "ValuesBuffer",
+    "aliases",
     "content_hash",
+    "derivative_names",
     "describe_fmu",
+    "distinct",
+    "element_names",
+    "elements",
     "extract_fmu",
     "extracted",
     "extraction_root",
+    "find_element",
     "handle_event",
     "initialize",
     "inspect_fmu",
+    "interfaces",
     "is_real_scalar",
     "load_binary",
+    "n_event_indicators",
+    "n_states",
     "open_fmu",
     "provides_directional_derivatives",
     "read_archive",
     "read_description",
     "set_extraction_root",
+    "shape",
     "state_names",
 ]

@@ -37,8 +37,9 @@ from fmi_pd.errors import InputError
 __all__ = ["FMUArchive", "inspect_fmu", "extract_fmu", "extracted", "extraction_root",
            "set_extraction_root", "library_path", "limits", "content_hash", "INTERFACES"]
 
-#: The FMI interfaces by the element that declares them in the model description.
-INTERFACES = ("ModelExchange", "CoSimulation")
+#: The FMI interfaces by the element that declares them in the model description (fmi-pd
+#: runs the first two; an FMU offering only Scheduled Execution is described, not run).
+INTERFACES = ("ModelExchange", "CoSimulation", "ScheduledExecution")
 
 #: Default limits of an archive: total uncompressed size and number of entries.
 DEFAULT_MAX_BYTES = 4 * 2**30
@@ -174,7 +175,8 @@ def inspect_fmu(path: str | Path) -> FMUArchive:
     attributes = {child.tag: dict(child.attrib) for child in root if child.tag in INTERFACES}
     identifiers = {tag: values.get("modelIdentifier", "") for tag, values in attributes.items()}
     if not identifiers:
-        raise InputError(f"{path}: the FMU declares neither ModelExchange nor CoSimulation")
+        raise InputError(f"{path}: the FMU declares no interface (ModelExchange, "
+                         f"CoSimulation or ScheduledExecution)")
     for tag, identifier in identifiers.items():
         if not _PLAIN_NAME.fullmatch(identifier) or ".." in identifier:
             raise InputError(f"{path}: refused: {tag} modelIdentifier {identifier!r} is not a "

@@ -10,7 +10,10 @@ package drives them, so the version-independent parts live here:
 * :class:`FMUInstanceBase`: the log the logger callback fills, status checks, and the calls
   whose C signatures are the same in both versions (life cycle, Model Exchange states, FMU
   states), by the names the subclass gives (``c_names``);
-* :class:`ValuesBuffer`: value references and values prepared once for the per-step get/set.
+* :class:`ValuesBuffer`: value references and values prepared once for the per-step get/set
+  (scalars straight into the caller's memory; elements of FMI 3.0 arrays through the arrays'
+  values), and :class:`NumericValues`: values of any numeric type read as doubles;
+* :class:`TerminateRequested`: an FMU that ends the simulation itself.
 
 Each subclass in :mod:`.fmi2` and :mod:`.fmi3` names its functions, its status values and its
 error type as class attributes, and defines the calls whose signatures differ (``do_step``,
@@ -42,13 +45,22 @@ from typing import Any, Callable, ClassVar, Sequence, TypeVar
 import numpy as np
 from fmpy.model_description import ModelDescription
 
-from fmi_pd.errors import InputError
+from fmi_pd.errors import FMUError, InputError
 from fmi_pd.fmi.archive import extract_fmu, extracted, library_path
-from fmi_pd.fmi.description import read_archive, read_description, state_names
+from fmi_pd.fmi.description import (
+    Element,
+    find_element,
+    n_states,
+    read_archive,
+    read_description,
+    state_names,
+)
 
 __all__ = [
     "FMUBinaryBase",
     "FMUInstanceBase",
+    "NumericValues",
+    "TerminateRequested",
     "ValuesBuffer",
     "as_pointer",
     "dlclose",
@@ -57,6 +69,25 @@ __all__ = [
 
 _OK = 0  # fmi2OK, fmi3OK
 _WARNING = 1  # fmi2Warning, fmi3Warning
+_DISCARD = 2  # fmi2Discard, fmi3Discard
+
+
+class TerminateRequested(FMUError):
+    """The FMU asked to end the simulation (FMI 2.0 ``fmi2Discard`` with ``fmi2Terminated``,
+    or ``terminateSimulation`` of an event iteration, ``CompletedIntegratorStep`` or FMI 3.0
+    ``fmi3DoStep``): not a failure, the end of the run.
+
+    Attributes
+    ----------
+    instance : str
+        The instance that asked.
+    time : float or None
+        Where the FMU ended (its last successful time), when it says.
+    """
+
+    def __init__(self, instance: str, when: str, time: float | None = None) -> None:
+        self.instance, self.time = instance, time
+        super().__init__(f"FMU '{instance}' asked to terminate the simulation {when}")
 
 #: ``{name: (restype, argtypes)}`` of the C functions a layer binds.
 FunctionTable = dict[str, tuple[Any, list]]
@@ -271,26 +302,39 @@ class FMUBinaryBase:
         self._instances.append(instance)
         return instance
 
+    def elements(self, names: Sequence[str]) -> list[Element]:
+        """The scalars `names` (variables, or elements ``x[i]`` of FMI 3.0 arrays).
+
+        Raises
+        ------
+        InputError
+            For a name that is neither.
+        """
+        found = []
+        for name in names:
+            element = find_element(self.model_description, name)
+            if element is None:
+                raise InputError(f"{self.path.name}: no variable named {name!r}")
+            found.append(element)
+        return found
+
     def value_references(self, names: Sequence[str]) -> list[int]:
         """The value references of the scalar :attr:`value_type` variables `names`.
 
         Raises
         ------
         InputError
-            For an unknown variable, one of another type, or an array variable.
+            For an unknown variable, one of another type, or an element of an array.
         """
         refs = []
-        for name in names:
-            variable = self.variables.get(name)
-            if variable is None:
-                raise InputError(f"{self.path.name}: no variable named {name!r}")
-            if variable.type != self.value_type:
-                raise InputError(f"{self.path.name}: variable {name!r} is {variable.type}, "
-                                 f"only {self.value_type} variables are supported")
-            if getattr(variable, "dimensions", None):  # FMI 3.0 arrays (FMI 2.0 has none)
-                raise InputError(f"{self.path.name}: variable {name!r} is an array, only "
-                                 f"scalar variables are supported")
-            refs.append(variable.valueReference)
+        for element in self.elements(names):
+            if element.type != self.value_type:
+                raise InputError(f"{self.path.name}: variable {element.name!r} is "
+                                 f"{element.type}, only {self.value_type} variables are supported")
+            if element.size != 1:
+                raise InputError(f"{self.path.name}: {element.name!r} is an element of an "
+                                 f"array variable, not a scalar variable")
+            refs.append(element.value_reference)
         return refs
 
     # -- cleanup ----------------------------------------------------------------------
@@ -347,6 +391,9 @@ class FMUInstanceBase:
     #: ``get_derivatives``, ``enter_event_mode``, ``enter_continuous_time_mode``,
     #: ``get_fmu_state``, ``set_fmu_state``, ``free_fmu_state``.
     c_names: ClassVar[dict[str, str]]
+    #: For each numeric type other than the Real one: the C function that reads it and the
+    #: C type of its values (:class:`NumericValues`).
+    typed_getters: ClassVar[dict[str, tuple[str, Any]]]
 
     def __init__(self, binary: FMUBinaryBase, kind: str, name: str) -> None:
         self.binary, self.kind, self.name = binary, kind, name
@@ -356,7 +403,7 @@ class FMUInstanceBase:
         self._f = binary.functions(kind)
         self._step_f = binary.step_functions(kind)  # no argument conversion: see there
         md = binary.model_description
-        self.n_states = len(md.derivatives)
+        self.n_states = n_states(md)  # counted by the dimensions of array states
         self.n_event_indicators = int(md.numberOfEventIndicators or 0)
         self.state_names = state_names(md)
         # Prepared for the per-step calls: functions without argument conversion, and their
@@ -483,6 +530,23 @@ class FMUInstanceBase:
         """Prepared value references and values of variables `names` (a :class:`ValuesBuffer`)."""
         raise NotImplementedError
 
+    def numeric_values(self, names: Sequence[str], buffer: ctypes.Array | None = None,
+                       offset: int = 0) -> ValuesBuffer | NumericValues:
+        """Prepared reads of the scalars `names` of any numeric type, as doubles.
+
+        Only Reals: :meth:`real_values` (read straight into `buffer`); else a
+        :class:`NumericValues` (Integers, Booleans as 0 and 1, ... converted after reading).
+        """
+        elements = self.binary.elements(names)
+        if all(e.type == self.binary.value_type for e in elements):
+            return self.real_values(names, buffer, offset)
+        return NumericValues(self, elements, buffer, offset)
+
+    def typed_get(self, function: str, vr: ctypes.Array, n_vr: int, values: ctypes.Array,
+                  n_values: int) -> None:
+        """Call the get function `function` of a numeric type (:attr:`typed_getters`)."""
+        raise NotImplementedError
+
     def set_real(self, values: dict[str, float]) -> None:
         """Set ``{name: value}`` (for set-up; steps use :meth:`real_values`).
 
@@ -529,13 +593,26 @@ class ValuesBuffer:
         The instance's get and set functions of these values, bound without ``argtypes``
         (:meth:`FMUBinaryBase.step_functions`): the arguments are made here, as ctypes objects.
 
+    Notes
+    -----
+    Scalar variables are read and written straight from :attr:`values`. Elements of FMI 3.0
+    array variables go through the arrays' values (:attr:`full`, the variables whole): a get
+    reads the arrays and copies the elements out; a set copies them in (after reading the
+    arrays, when only some of their elements are given) and writes the arrays.
+
     Attributes
     ----------
     names : tuple of str
     n : int
         The number of values.
     vr : ctypes array of c_uint
-        The value references.
+        The value references (of the variables: an array's once).
+    direct : bool
+        Every name is a scalar variable: the values are read and written in place.
+    full : ctypes array of c_double or None
+        The values of the variables whole (None when :attr:`direct`).
+    positions : list of int or None
+        Where each name's value is in :attr:`full`.
     values : ctypes array of c_double
         The values (a view into `buffer` when given).
     array : numpy.ndarray
@@ -546,7 +623,33 @@ class ValuesBuffer:
                  buffer: ctypes.Array | None, offset: int,
                  get_function: Callable[..., int], set_function: Callable[..., int]) -> None:
         self.instance, self.names, self.n = instance, tuple(names), len(names)
-        self.vr = (c_uint * max(self.n, 1))(*instance.binary.value_references(self.names))
+        binary = instance.binary
+        elements = binary.elements(self.names)
+        for element in elements:
+            if element.type != binary.value_type:
+                raise InputError(f"{binary.path.name}: variable {element.name!r} is "
+                                 f"{element.type}, only {binary.value_type} variables are "
+                                 f"supported here")
+        self.direct = all(e.size == 1 for e in elements)
+        self.full: ctypes.Array | None = None
+        self.positions: list[int] | None = None
+        if self.direct:
+            references = [e.value_reference for e in elements]
+            self.n_full = self.n
+        else:  # elements of arrays: the variables whole, once each
+            starts: dict[int, int] = {}
+            total = 0
+            for e in elements:
+                if e.value_reference not in starts:
+                    starts[e.value_reference] = total
+                    total += e.size
+            references = list(starts)
+            self.n_full = total
+            self.full = (c_double * max(total, 1))()
+            self.positions = [starts[e.value_reference] + e.index for e in elements]
+            covered = set(self.positions)
+            self._partial = len(covered) < total  # a set must read the arrays first
+        self.vr = (c_uint * max(len(references), 1))(*references)
         if buffer is None:
             self.values = (c_double * max(self.n, 1))()
         else:
@@ -557,10 +660,13 @@ class ValuesBuffer:
                 buffer, offset * ctypes.sizeof(c_double)) if self.n else (c_double * 1)()
         self.array = np.ctypeslib.as_array(self.values)[: self.n]
         self._vr_p = ctypes.cast(self.vr, c_void_p)
-        self._values_p = ctypes.cast(self.values, c_void_p)
-        self._n = c_size_t(self.n)
+        self._n = c_size_t(len(references))  # the number of value references
+        self._n_values = c_size_t(self.n_full)  # ... and of the values they have
+        self._values_p = ctypes.cast(self.values if self.direct else self.full, c_void_p)
         self._get = get_function
         self._set = set_function
+        if not self.direct:  # through the arrays' values (the direct path stays as it is)
+            self.get, self.set = self._get_elements, self._set_elements
 
     def get(self) -> None:
         """Read the values from the instance into :attr:`values`."""
@@ -570,5 +676,94 @@ class ValuesBuffer:
         """Write :attr:`values` to the instance."""
         raise NotImplementedError
 
+    def _get_elements(self) -> None:
+        type(self).get(self)  # the variables whole, into full
+        full, values = self.full, self.values
+        for i, position in enumerate(self.positions):
+            values[i] = full[position]
+
+    def _set_elements(self) -> None:
+        if self._partial:  # the elements not given keep their values
+            type(self).get(self)
+        full, values = self.full, self.values
+        for i, position in enumerate(self.positions):
+            full[position] = values[i]
+        type(self).set(self)
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.instance.name!r}, {list(self.names)!r})"
+
+
+class NumericValues:
+    """Scalars of any numeric type of one instance, read as doubles (Booleans as 0 and 1).
+
+    What a result records of an FMU's Integer, Boolean, Enumeration, Float32, IntN and UIntN
+    variables: each type is read with its own get function (:attr:`FMUInstanceBase.
+    typed_getters`) into memory of its C type, then converted into :attr:`values`. The Reals
+    among them are read with a :class:`ValuesBuffer`. Read only: the master sets Reals only.
+
+    Parameters
+    ----------
+    instance : FMUInstanceBase
+    elements : sequence of Element
+        The scalars (:meth:`FMUBinaryBase.elements`), each of a numeric type.
+    buffer, offset
+        As for :class:`ValuesBuffer`.
+    """
+
+    def __init__(self, instance: FMUInstanceBase, elements: Sequence[Element],
+                 buffer: ctypes.Array | None = None, offset: int = 0) -> None:
+        self.instance, self.n = instance, len(elements)
+        self.names = tuple(e.name for e in elements)
+        if buffer is None:
+            self.values = (c_double * max(self.n, 1))()
+        else:
+            if offset < 0 or offset + self.n > len(buffer):
+                raise ValueError(f"buffer of {len(buffer)} doubles has no room for {self.n} "
+                                 f"values at {offset}")
+            self.values = (c_double * max(self.n, 1)).from_buffer(
+                buffer, offset * ctypes.sizeof(c_double))
+        self.array = np.ctypeslib.as_array(self.values)[: self.n]
+        by_type: dict[str, list[int]] = {}
+        for i, element in enumerate(elements):
+            by_type.setdefault(element.type, []).append(i)
+        binary = instance.binary
+        #: (read, source, positions in source, targets in values) per type
+        self._groups: list[tuple[Callable[[], None], Any, list[int], list[int]]] = []
+        for kind, targets in by_type.items():
+            if kind == binary.value_type:
+                reals = instance.real_values([elements[i].name for i in targets])
+                self._groups.append((reals.get, reals.values, list(range(len(targets))),
+                                     targets))
+                continue
+            if kind not in instance.typed_getters:
+                raise InputError(f"{binary.path.name}: {elements[targets[0]].name!r} is "
+                                 f"{kind}, not a number")
+            function, ctype = instance.typed_getters[kind]
+            starts: dict[int, int] = {}
+            total = 0
+            for i in targets:
+                if elements[i].value_reference not in starts:
+                    starts[elements[i].value_reference] = total
+                    total += elements[i].size
+            vr = (c_uint * max(len(starts), 1))(*starts)
+            source = (ctype * max(total, 1))()
+            positions = [starts[elements[i].value_reference] + elements[i].index
+                         for i in targets]
+
+            def read(function=function, vr=vr, n_vr=len(starts), source=source,
+                     total=total) -> None:
+                instance.typed_get(function, vr, n_vr, source, total)
+
+            self._groups.append((read, source, positions, targets))
+
+    def get(self) -> None:
+        """Read every value, converted into :attr:`values`."""
+        values = self.values
+        for read, source, positions, targets in self._groups:
+            read()
+            for position, target in zip(positions, targets):
+                values[target] = float(source[position])
+
+    def __repr__(self) -> str:
+        return f"NumericValues({self.instance.name!r}, {list(self.names)!r})"

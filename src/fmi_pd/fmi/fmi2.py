@@ -46,6 +46,7 @@ from typing import ClassVar, NamedTuple, Sequence
 from fmi_pd.fmi.binding import (
     FMUBinaryBase,
     FMUInstanceBase,
+    TerminateRequested,
     ValuesBuffer,
     as_pointer,
     status_name,
@@ -66,6 +67,8 @@ __all__ = [
 STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
 _ME, _CS = 0, 1  # fmi2Type
 _TRUE = 1
+_DISCARD = 2  # fmi2Discard
+_LAST_SUCCESSFUL_TIME, _TERMINATED = 2, 3  # fmi2StatusKind
 
 # --------------------------------------------------------------------- C types --
 
@@ -119,6 +122,8 @@ _COMMON = {
     "fmi2Reset": (c_int, [c_void_p]),
     "fmi2GetReal": (c_int, [c_void_p, _P, c_size_t, _P]),
     "fmi2SetReal": (c_int, [c_void_p, _P, c_size_t, _P]),
+    "fmi2GetInteger": (c_int, [c_void_p, _P, c_size_t, _P]),
+    "fmi2GetBoolean": (c_int, [c_void_p, _P, c_size_t, _P]),
     "fmi2GetFMUstate": (c_int, [c_void_p, _P]),
     "fmi2SetFMUstate": (c_int, [c_void_p, c_void_p]),
     "fmi2FreeFMUstate": (c_int, [c_void_p, _P]),
@@ -136,9 +141,12 @@ _MODEL_EXCHANGE = {
 }
 _CO_SIMULATION = {
     "fmi2DoStep": (c_int, [c_void_p, c_double, c_double, c_int]),
+    "fmi2GetBooleanStatus": (c_int, [c_void_p, c_int, _P]),
+    "fmi2GetRealStatus": (c_int, [c_void_p, c_int, _P]),
 }
 _OPTIONAL = frozenset({"fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate",
-                       "fmi2GetDirectionalDerivative"})
+                       "fmi2GetDirectionalDerivative", "fmi2GetInteger", "fmi2GetBoolean",
+                       "fmi2GetBooleanStatus", "fmi2GetRealStatus"})
 _PER_STEP = frozenset({"fmi2GetReal", "fmi2SetReal", "fmi2DoStep", "fmi2SetTime",
                        "fmi2SetContinuousStates", "fmi2GetDerivatives",
                        "fmi2CompletedIntegratorStep", "fmi2GetDirectionalDerivative"})
@@ -255,6 +263,9 @@ class FMU2Instance(FMUInstanceBase):
         "get_fmu_state": "fmi2GetFMUstate", "set_fmu_state": "fmi2SetFMUstate",
         "free_fmu_state": "fmi2FreeFMUstate",
     }
+    # fmi2Integer and fmi2Boolean are C ints; enumerations are read as Integers
+    typed_getters = {"Integer": ("fmi2GetInteger", c_int), "Enumeration": ("fmi2GetInteger", c_int),
+                     "Boolean": ("fmi2GetBoolean", c_int)}
 
     def __init__(self, binary: FMU2Binary, kind: str, name: str, logging_on: bool) -> None:
         super().__init__(binary, kind, name)
@@ -298,13 +309,37 @@ class FMU2Instance(FMUInstanceBase):
         """Prepared value references and values of Real variables `names` (:class:`RealValues`)."""
         return RealValues(self, names, buffer, offset)
 
+    def typed_get(self, function: str, vr: ctypes.Array, n_vr: int, values: ctypes.Array,
+                  n_values: int) -> None:
+        """``fmi2GetInteger`` or ``fmi2GetBoolean`` of `n_vr` scalars into `values`."""
+        self._call(function, vr, n_vr, values)
+
     # -- Co-Simulation ------------------------------------------------------------------
     def do_step(self, t: float, h: float) -> None:
-        """``fmi2DoStep(t, h, noSetFMUStatePriorToCurrentPoint=true)``."""
+        """``fmi2DoStep(t, h, noSetFMUStatePriorToCurrentPoint=true)``.
+
+        Raises
+        ------
+        TerminateRequested
+            ``fmi2Discard`` and ``fmi2GetBooleanStatus(fmi2Terminated)`` true: the FMU ends
+            the simulation (at ``fmi2LastSuccessfulTime``, where it says).
+        """
         self._time.value, self._step.value = t, h
         status = self._doStep(self._c, self._time, self._step, self._true)
         if status:
+            if status == _DISCARD and self._status("fmi2GetBooleanStatus", _TERMINATED,
+                                                   c_int()):
+                end = self._status("fmi2GetRealStatus", _LAST_SUCCESSFUL_TIME, c_double())
+                raise TerminateRequested(self.name, f"in fmi2DoStep from t = {t:.17g}",
+                                         None if end is None else float(end))
             self.check(status, "fmi2DoStep")
+
+    def _status(self, function: str, kind: int, value: c_int | c_double) -> float | None:
+        """A status the FMU reports (``fmi2Get*Status``), or None when it does not."""
+        f = self._f.get(function)
+        if f is None or f(self._c, kind, ctypes.byref(value)) not in (0, 1):
+            return None
+        return value.value
 
     # -- Model Exchange -----------------------------------------------------------------
     def completed_integrator_step(self) -> tuple[bool, bool]:

@@ -16,10 +16,12 @@ Where FMI 3.0 differs, the FMI 2.0 names are kept:
 * :meth:`FMU3Instance.new_discrete_states` is ``fmi3UpdateDiscreteStates``; it fills an
   :class:`EventInfo` with the field names of ``fmi2EventInfo``.
 * :meth:`FMU3Instance.real_values` and :meth:`~FMU3Instance.set_real` are ``fmi3GetFloat64``
-  and ``fmi3SetFloat64`` of scalar Float64 variables.
+  and ``fmi3SetFloat64`` of Float64 variables: scalars, and elements ``x[i]`` of arrays
+  (read and written through the arrays' values).
 * A Co-Simulation instance is made without event mode and without early return
   (``eventModeUsed = earlyReturnAllowed = false``): the FMU handles its events inside
-  ``fmi3DoStep``, and one that still asks to terminate or returns early is an error.
+  ``fmi3DoStep``; one that asks to terminate ends the simulation
+  (:class:`~fmi_pd.fmi.binding.TerminateRequested`), one that returns early is an error.
 
 Example
 -------
@@ -50,14 +52,29 @@ from ctypes import (
     c_bool,
     c_char_p,
     c_double,
+    c_float,
     c_int,
+    c_int8,
+    c_int16,
+    c_int32,
+    c_int64,
     c_size_t,
+    c_uint8,
+    c_uint16,
+    c_uint32,
+    c_uint64,
     c_void_p,
 )
 from typing import Sequence
 
 from fmi_pd.fmi.fmi2 import FMIError, LogRecord
-from fmi_pd.fmi.binding import FMUBinaryBase, FMUInstanceBase, ValuesBuffer, as_pointer
+from fmi_pd.fmi.binding import (
+    FMUBinaryBase,
+    FMUInstanceBase,
+    TerminateRequested,
+    ValuesBuffer,
+    as_pointer,
+)
 
 __all__ = [
     "FMI3Error",
@@ -100,6 +117,13 @@ class EventInfo(Structure):
 
 
 _P = c_void_p  # every pointer argument: callers pass ctypes arrays, byref()s or c_void_p's
+#: The numeric types other than Float64, by the name of their get function and C type
+#: (enumerations are read as Int64).
+_TYPED = {"Float32": ("Float32", c_float), "Int8": ("Int8", c_int8), "UInt8": ("UInt8", c_uint8),
+          "Int16": ("Int16", c_int16), "UInt16": ("UInt16", c_uint16),
+          "Int32": ("Int32", c_int32), "UInt32": ("UInt32", c_uint32),
+          "Int64": ("Int64", c_int64), "UInt64": ("UInt64", c_uint64),
+          "Boolean": ("Boolean", c_bool), "Enumeration": ("Int64", c_int64)}
 # name: (restype, argtypes) of the functions this layer binds (FMI 3.0, fmi3FunctionTypes.h),
 # grouped by the interface that needs them.
 _COMMON = {
@@ -111,6 +135,8 @@ _COMMON = {
     "fmi3Reset": (c_int, [c_void_p]),
     "fmi3GetFloat64": (c_int, [c_void_p, _P, c_size_t, _P, c_size_t]),
     "fmi3SetFloat64": (c_int, [c_void_p, _P, c_size_t, _P, c_size_t]),
+    **{f"fmi3Get{name}": (c_int, [c_void_p, _P, c_size_t, _P, c_size_t])
+       for name, _ in set(_TYPED.values())},
     "fmi3GetFMUState": (c_int, [c_void_p, _P]),
     "fmi3SetFMUState": (c_int, [c_void_p, c_void_p]),
     "fmi3FreeFMUState": (c_int, [c_void_p, _P]),
@@ -136,7 +162,8 @@ _CO_SIMULATION = {
     "fmi3DoStep": (c_int, [c_void_p, c_double, c_double, c_bool, _P, _P, _P, _P]),
 }
 _OPTIONAL = frozenset({"fmi3GetFMUState", "fmi3SetFMUState", "fmi3FreeFMUState",
-                       "fmi3GetDirectionalDerivative"})
+                       "fmi3GetDirectionalDerivative",
+                       *(f"fmi3Get{name}" for name, _ in _TYPED.values())})
 _PER_STEP = frozenset({"fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep", "fmi3SetTime",
                        "fmi3SetContinuousStates", "fmi3GetContinuousStateDerivatives",
                        "fmi3CompletedIntegratorStep", "fmi3GetDirectionalDerivative"})
@@ -223,6 +250,7 @@ class FMU3Instance(FMUInstanceBase):
         "get_fmu_state": "fmi3GetFMUState", "set_fmu_state": "fmi3SetFMUState",
         "free_fmu_state": "fmi3FreeFMUState",
     }
+    typed_getters = {kind: (f"fmi3Get{name}", ctype) for kind, (name, ctype) in _TYPED.items()}
 
     def __init__(self, binary: FMU3Binary, kind: str, name: str, logging_on: bool) -> None:
         super().__init__(binary, kind, name)
@@ -277,12 +305,22 @@ class FMU3Instance(FMUInstanceBase):
         """Prepared value references and values of Float64 variables `names`."""
         return Float64Values(self, names, buffer, offset)
 
+    def typed_get(self, function: str, vr: ctypes.Array, n_vr: int, values: ctypes.Array,
+                  n_values: int) -> None:
+        """``fmi3Get<Type>`` of `n_vr` variables (`n_values` values) into `values`."""
+        self._call(function, vr, n_vr, values, n_values)
+
     # -- Co-Simulation ------------------------------------------------------------------
     def do_step(self, t: float, h: float) -> None:
         """``fmi3DoStep(t, h, noSetFMUStatePriorToCurrentPoint=true, ...)``.
 
-        An FMU that asks to terminate, or returns early (not allowed at instantiation), raises
-        :class:`FMI3Error`.
+        Raises
+        ------
+        TerminateRequested
+            The FMU asks to terminate (``terminateSimulation``): it ends the simulation at its
+            ``lastSuccessfulTime``.
+        FMI3Error
+            A failed step, or an early return (not allowed at instantiation).
         """
         flags = self._flags
         self._time.value, self._step.value = t, h
@@ -290,12 +328,14 @@ class FMU3Instance(FMUInstanceBase):
                               self._last_time_ptr)
         if status:
             self.check(status, "fmi3DoStep")
-        if flags[1] or flags[2]:
-            what = "asked to terminate the simulation" if flags[1] else \
-                f"returned early at t = {self._last_time.value:.17g}"
+        if flags[1]:
+            raise TerminateRequested(self.name, f"in fmi3DoStep from t = {t:.17g}",
+                                     self._last_time.value)
+        if flags[2]:
             problem = self._problem()
             raise FMI3Error("fmi3DoStep", self.name, status,
-                            f"the FMU {what}" + (f" ({problem})" if problem else ""))
+                            f"the FMU returned early at t = {self._last_time.value:.17g}"
+                            + (f" ({problem})" if problem else ""))
 
     # -- Model Exchange -----------------------------------------------------------------
     def completed_integrator_step(self) -> tuple[bool, bool]:
@@ -323,10 +363,26 @@ class FMU3Instance(FMUInstanceBase):
         """
         if self._directional is None:
             self._optional("fmi3GetDirectionalDerivative")  # raises: not exported
+        if not (unknowns.direct and knowns.direct):
+            seed, result, out = self._whole_arrays(unknowns, knowns, seed, result)
         status = self._directional(self._c, unknowns.vr, unknowns._n, knowns.vr, knowns._n,
-                                   as_pointer(seed), knowns._n, as_pointer(result), unknowns._n)
+                                   as_pointer(seed), knowns._n_values, as_pointer(result),
+                                   unknowns._n_values)
         if status:
             self.check(status, "fmi3GetDirectionalDerivative")
+        if not (unknowns.direct and knowns.direct):
+            for i, position in enumerate(unknowns.positions or range(unknowns.n)):
+                out[i] = result[position]
+
+    @staticmethod
+    def _whole_arrays(unknowns: Float64Values, knowns: Float64Values, seed: ctypes.Array,
+                      result: ctypes.Array) -> tuple[ctypes.Array, ctypes.Array, ctypes.Array]:
+        """The seed and result of a directional derivative over whole array variables (FMI
+        3.0 seeds and returns every element of the variables it is given)."""
+        full_seed = (c_double * max(knowns.n_full, 1))()
+        for i, position in enumerate(knowns.positions or range(knowns.n)):
+            full_seed[position] += seed[i]
+        return full_seed, (c_double * max(unknowns.n_full, 1))(), result
 
     def __repr__(self) -> str:
         return f"FMU3Instance({self.binary.path.name!r}, kind={self.kind!r}, name={self.name!r})"
@@ -336,12 +392,13 @@ FMU3Binary.instance_type = FMU3Instance
 
 
 class Float64Values(ValuesBuffer):
-    """The value references and values of some scalar Float64 variables of one instance.
+    """The value references and values of some Float64 scalars of one instance.
 
     :class:`~fmi_pd.fmi.fmi2.RealValues` for FMI 3.0: :meth:`get` is ``fmi3GetFloat64`` into
-    :attr:`values`, :meth:`set` is ``fmi3SetFloat64`` from it (``nValues`` = the number of
-    variables); both pass pointers made at construction, so they allocate nothing. `buffer`
-    and `offset` as for ``RealValues``.
+    :attr:`values`, :meth:`set` is ``fmi3SetFloat64`` from it; both pass pointers made at
+    construction, so they allocate nothing. Elements ``x[i]`` of array variables go through
+    the arrays' values (see :class:`~fmi_pd.fmi.binding.ValuesBuffer`). `buffer` and
+    `offset` as for ``RealValues``.
     """
 
     def __init__(self, instance: FMU3Instance, names: Sequence[str],
@@ -351,12 +408,14 @@ class Float64Values(ValuesBuffer):
 
     def get(self) -> None:
         """``fmi3GetFloat64`` into :attr:`values`."""
-        status = self._get(self.instance._c, self._vr_p, self._n, self._values_p, self._n)
+        status = self._get(self.instance._c, self._vr_p, self._n, self._values_p,
+                           self._n_values)
         if status:
             self.instance.check(status, "fmi3GetFloat64")
 
     def set(self) -> None:
         """``fmi3SetFloat64`` from :attr:`values`."""
-        status = self._set(self.instance._c, self._vr_p, self._n, self._values_p, self._n)
+        status = self._set(self.instance._c, self._vr_p, self._n, self._values_p,
+                           self._n_values)
         if status:
             self.instance.check(status, "fmi3SetFloat64")

@@ -24,8 +24,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping
 
-from fmi_pd.errors import FMUError, InputError
-from fmi_pd.fmi.binding import FMUBinaryBase, FMUInstanceBase
+from fmi_pd.errors import InputError
+from fmi_pd.fmi.binding import FMUBinaryBase, FMUInstanceBase, TerminateRequested, ValuesBuffer
 from fmi_pd.fmi.description import read_archive
 from fmi_pd.fmi.fmi2 import FMU2Binary
 from fmi_pd.fmi.fmi3 import FMU3Binary
@@ -38,20 +38,6 @@ INTERFACES = {"CS": "CoSimulation", "ME": "ModelExchange"}
 
 #: The ctypes layer of each FMI major version.
 _BINARIES: dict[str, type[FMUBinaryBase]] = {"2": FMU2Binary, "3": FMU3Binary}
-
-
-class TerminateRequested(FMUError):
-    """The FMU asked to end the simulation (``terminateSimulation``).
-
-    Attributes
-    ----------
-    instance : str
-        The instance that asked.
-    """
-
-    def __init__(self, instance: str, when: str) -> None:
-        self.instance = instance
-        super().__init__(f"FMU '{instance}' asked to terminate the simulation {when}")
 
 
 def load_binary(fmu: str | Path) -> FMUBinaryBase:
@@ -68,10 +54,15 @@ def load_binary(fmu: str | Path) -> FMUBinaryBase:
         :class:`~fmi_pd.fmi.fmi2.FMU2Binary` or :class:`~fmi_pd.fmi.fmi3.FMU3Binary`; close
         it (or use it as a context manager) to free its instances and files.
     """
-    version = read_archive(fmu).fmi_version
+    archive = read_archive(fmu)
+    version = archive.fmi_version
     loader = _BINARIES.get(version.split(".")[0])
     if loader is None:
         raise InputError(f"{fmu}: FMI {version} is not supported (fmi-pd imports FMI 2.0 and 3.0)")
+    if not set(archive.identifiers) & set(INTERFACES.values()):
+        raise InputError(f"{fmu}: offers only {', '.join(archive.identifiers)}; fmi-pd runs "
+                         f"FMUs through Model Exchange or Co-Simulation ('fmi-pd info' "
+                         f"describes it)")
     return loader(fmu)
 
 
@@ -119,16 +110,29 @@ def initialize(instance: FMUInstanceBase, start_time: float = 0.0,
     return info
 
 
-def handle_event(instance: FMUInstanceBase) -> bool:
+def handle_event(instance: FMUInstanceBase, inputs: ValuesBuffer | None = None) -> bool:
     """An ME instance's event at the current time: event mode, the event iteration, back to
     continuous-time mode.
+
+    Parameters
+    ----------
+    inputs : ValuesBuffer, optional
+        Discrete inputs to set in event mode, the only mode in which Model Exchange lets them
+        change (their new values are in the buffer).
 
     Returns
     -------
     bool
         Whether the continuous states changed (the caller reads them again).
+
+    Raises
+    ------
+    TerminateRequested
+        The FMU asks to end the simulation in the event iteration.
     """
     instance.enter_event_mode()
+    if inputs is not None:
+        inputs.set()
     _, changed = _iterate(instance, "at an event")
     instance.enter_continuous_time_mode()
     return changed

@@ -35,8 +35,11 @@ from fmi_pd.fmi import (
     FMUBinaryBase,
     FMUInstanceBase,
     ValuesBuffer,
+    derivative_names,
+    find_element,
     initialize,
     load_binary,
+    n_states,
     open_fmu,
     provides_directional_derivatives,
     read_archive,
@@ -171,13 +174,20 @@ class FMUPlant(Plant):
         if self.disturbance.mu != len(mapping.d):
             raise InputError(f"{mapping.where} d: {len(mapping.d)} disturbance inputs, but the "
                              f"disturbance box has {self.disturbance.mu}")
+        for key in ("u", "d"):  # the probes set them anywhere in continuous-time mode
+            for name in getattr(mapping, key):
+                if find_element(self.md, name).variability == "discrete":
+                    raise InputError(f"{mapping.where} {key}: {name!r} is a discrete input: the "
+                                     f"design probes the plant with it changed in "
+                                     f"continuous-time mode, where Model Exchange lets only "
+                                     f"continuous inputs change")
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.nx = len(self.md.derivatives)
+        self.nx = n_states(self.md)  # counted by the dimensions of array states
         if self.nx != 2 * self.m:
             raise InputError(f"{fmu}: {self.nx} continuous states, but eq. 1 with m = {self.m} "
                              f"outputs needs 2m = {2 * self.m} (y and dy): F and f cannot be probed")
         self._state_names = state_names(self.md)
-        self._derivative_names = [d.variable.name for d in self.md.derivatives]
+        self._derivative_names = derivative_names(self.md)
         index = {name: i for i, name in enumerate(self._state_names)}
         # y and dy are states (our plants) or outputs of the states (e.g. phiA = phi_rel + phi0)
         self._direct = all(n in index for n in (*mapping.y, *mapping.dy))

@@ -13,9 +13,15 @@ their ranges, and the parameter values of a run. In TOML::
     [plant.uncertain]
     "inertia.J" = [0.0015, 0.0025]
 
+The roles take scalar Real variables (FMI 2.0 ``Real``, FMI 3.0 ``Float64``), an element of
+an FMI 3.0 array as ``x[2]``; the FMU's other variables are ignored, except those ``record``
+names: variables of any numeric type the run records as well (Integers, Booleans as 0 and
+1; a String is skipped with a note).
+
 :func:`check_mapping` holds a mapping against the model description and names the first
 variable that is missing or has the wrong causality or type; :func:`propose_mapping` drafts
-one from a model description for the user to edit (``fmi-pd map``).
+one from a model description for the user to edit (``fmi-pd map``), or, for an FMU that
+cannot be a plant (no continuous Real input, or no Real output), a block that uses it.
 """
 
 from __future__ import annotations
@@ -27,7 +33,7 @@ from typing import Mapping
 from fmpy.model_description import ModelDescription
 
 from fmi_pd.errors import InputError
-from fmi_pd.fmi import REAL_TYPES
+from fmi_pd.fmi import elements, find_element, interfaces
 from fmi_pd.tables import Table
 
 __all__ = ["PlantMapping", "mapping_from_table", "check_mapping", "propose_mapping"]
@@ -35,7 +41,7 @@ __all__ = ["PlantMapping", "mapping_from_table", "check_mapping", "propose_mappi
 # inputs that by their name are disturbances (d of eq. 1, an operator's force Fe of eq. 74)
 _DISTURBANCE = re.compile(r"d\d*|dist\w*|disturbance\w*|Fe\d*|F_e\d*")
 _KEYS = {"fmu", "u", "d", "y", "dy", "jacobian", "gravity", "uncertain", "parameters",
-         "feedthrough"}
+         "feedthrough", "record"}
 
 
 @dataclass(frozen=True)
@@ -52,6 +58,7 @@ class PlantMapping:
     uncertain: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     parameters: Mapping[str, float] = field(default_factory=dict)
     feedthrough: bool | None = None
+    record: tuple[str, ...] = ()
     where: str = "[plant]"
 
     @property
@@ -96,7 +103,8 @@ def mapping_from_table(table: Table | Mapping, where: str = "[plant]") -> PlantM
                         jacobian=jacobian, gravity=table.strings("gravity"),
                         uncertain=table.intervals_by_name("uncertain"),
                         parameters=table.numbers_by_name("parameters"),
-                        feedthrough=feedthrough, where=table.where)
+                        feedthrough=feedthrough, record=table.strings("record"),
+                        where=table.where)
 
 
 def _role(variable) -> str:
@@ -104,20 +112,31 @@ def _role(variable) -> str:
     return f"{article} {variable.causality} ({variable.type})"
 
 
+def _scalar(md: ModelDescription, where: str, key: str, name: str):
+    """The scalar `name` of `md` (a variable, or an element ``x[i]`` of an array)."""
+    element = find_element(md, name)
+    if element is None:
+        raise InputError(f"{where} {key}: {md.modelName} has no variable {name!r}")
+    if element.size > 1 and name == element.variable.name:
+        raise InputError(f"{where} {key}: {name!r} is an array of {element.size} elements; "
+                         f"name the elements: {name}[1] .. {name}[{element.size}]")
+    return element
+
+
 def check_mapping(mapping: PlantMapping, md: ModelDescription) -> None:
     """Raise an :class:`InputError` naming the first variable of `mapping` that `md` lacks
     or that has the wrong causality or type."""
-    by_name = {v.name: v for v in md.modelVariables}
     where = mapping.where
 
     def get(key: str, name: str):
-        if name not in by_name:
-            raise InputError(f"{where} {key}: {md.modelName} has no variable {name!r}")
-        variable = by_name[name]
-        if variable.type not in REAL_TYPES:
-            raise InputError(f"{where} {key}: {name!r} is {variable.type}, a Real (FMI 2.0) "
+        element = _scalar(md, where, key, name)
+        if not element.is_real:
+            raise InputError(f"{where} {key}: {name!r} is {element.type}, a Real (FMI 2.0) "
                              f"or Float64 (FMI 3.0) is needed")
-        return variable
+        if element.clocked:
+            raise InputError(f"{where} {key}: {name!r} is clocked (FMI 3.0 clocks): the "
+                             f"fixed-step master has no clocks")
+        return element.variable
 
     for key in ("u", "d"):
         for name in getattr(mapping, key):
@@ -135,12 +154,19 @@ def check_mapping(mapping: PlantMapping, md: ModelDescription) -> None:
             variable = get(key, name)
             if variable.causality != "parameter" or variable.variability not in ("fixed", "tunable"):
                 raise InputError(f"{where} {key}: {name!r} is {_role(variable)}, not a parameter")
+    for name in mapping.record:  # any type: numbers are recorded, the others noted
+        _scalar(md, where, "record", name)
     both = set(mapping.u) & set(mapping.d)
     if both:
         raise InputError(f"{where}: {sorted(both)[0]!r} is both in u and in d")
 
 
 # ------------------------------------------------------------------ proposal --
+
+def runnable_interfaces(md: ModelDescription) -> list[str]:
+    """The interfaces of `md` fmi-pd runs: ``"ME"``, ``"CS"``."""
+    return [short for short, _, _ in interfaces(md) if short in ("ME", "CS")]
+
 
 def _rate_of(name: str, unit: str | None, candidates) -> object | None:
     """The candidate that is most plausibly d(name)/dt: by name, then by unit."""
@@ -167,15 +193,71 @@ def _toml_string(name: str) -> str:
     return name if re.fullmatch(r"[A-Za-z0-9_-]+", name) else f'"{name}"'
 
 
+class _Scalar:
+    """What the proposal needs of a scalar: its name and its variable's unit and type."""
+
+    def __init__(self, element) -> None:
+        self.name, self.variable = element.name, element.variable
+        self.declaredType = element.variable.declaredType
+        self.unit = getattr(element.variable, "unit", None)
+        self.causality = element.causality
+
+
+def _block_proposal(md: ModelDescription, fmu: str, why: list[str]) -> str:
+    """A draft ``[blocks.NAME]`` table for an FMU that cannot be the plant (see `why`)."""
+    runs = [short for short, _, _ in interfaces(md) if short in ("CS", "ME")]
+    lines = [f"# Proposed by fmi-pd map from {md.modelName}: edit before use.",
+             f"# {md.modelName} cannot be the plant of eq. 1 (y'' = F u + f): it has "
+             f"{' and '.join(why)}."]
+    if not runs:
+        lines.append(f"# It offers only Scheduled Execution, which fmi-pd does not run: it cannot "
+                     f"be a block either ('fmi-pd info {fmu}' describes it).")
+        return "\n".join(lines) + "\n"
+    scalars = [e for e in elements(md).values() if e.causality == "output"]
+    numbers = [e.name for e in scalars if e.is_numeric]
+    reals = [e.name for e in scalars if e.is_real]
+    name = re.sub(r"[^a-z0-9_]", "_", md.modelName.lower()) or "fmu"
+    lines += ["# It can be a block of the loop instead: a source of disturbances or reference",
+              "# signals, a sensor, an actuator. Its Real outputs connect to other blocks' inputs;",
+              "# the others are recorded as numbers (Booleans as 0 and 1).",
+              f"[blocks.{name}]", 'type = "FMU"', f'fmu = "{fmu}"',
+              f'kind = "{runs[-1]}"  # {" or ".join(runs)}']
+    if numbers:
+        lines.append("outputs = [" + ", ".join(f'"{n}"' for n in numbers) + "]")
+    others = [e.name for e in scalars if not e.is_numeric]
+    if others:
+        lines.append(f"# not recordable (not numbers): {', '.join(others)}")
+    if reals:
+        lines += ["# [connect]", f'# "plant.d" = "{name}.{reals[0]}"  # e.g. as a disturbance']
+    return "\n".join(lines) + "\n"
+
+
 def propose_mapping(md: ModelDescription, fmu: str) -> str:
-    """A draft ``[plant]`` table for `md`, as TOML text with comments for the user to edit."""
-    reals = [v for v in md.modelVariables if v.type in REAL_TYPES]
-    inputs = [v.name for v in reals if v.causality == "input" and v.variability == "continuous"]
+    """A draft ``[plant]`` table for `md`, as TOML text with comments for the user to edit;
+    for an FMU that cannot be a plant (no continuous Real input, no Real output or state),
+    a ``[blocks.NAME]`` table that uses it as a block instead, saying why."""
+    scalars = [e for e in elements(md).values() if e.is_real and not e.clocked]
+    reals = [_Scalar(e) for e in scalars]
+    inputs = [e.name for e in scalars if e.causality == "input" and e.variability == "continuous"]
     disturbances = [n for n in inputs if _DISTURBANCE.fullmatch(n)]
     inputs = [n for n in inputs if n not in disturbances]
     outputs = [v for v in reals if v.causality == "output"]
-    states = [sv.derivative for sv in reals if sv.derivative is not None]
+    state_scalars = set()
+    for v in md.modelVariables:
+        if v.derivative is not None and v.derivative.type in ("Real", "Float64"):
+            state_scalars.update(e.name for e in scalars if e.variable is v.derivative)
+    states = [v for v in reals if v.name in state_scalars]
     pool = outputs or states
+    why = []
+    if not runnable_interfaces(md):
+        why.append("no Model Exchange or Co-Simulation interface")
+    else:
+        if not inputs:
+            why.append("no continuous Real input (u)")
+        if not pool:
+            why.append("no Real output or state (y)")
+    if why:
+        return _block_proposal(md, fmu, why)
     pairs, used = [], set()
     for variable in pool:
         if variable.name in used:
@@ -187,7 +269,8 @@ def propose_mapping(md: ModelDescription, fmu: str) -> str:
             used.update((variable.name, rate.name))
     jacobian = sorted(v.name for v in outputs if re.fullmatch(r"J\d\d", v.name))
     gravity = sorted(v.name for v in outputs if re.fullmatch(r"ug\d*", v.name))
-    params = [v for v in reals if v.causality == "parameter" and v.name != "solver_step"]
+    params = [v.variable for v in reals if v.causality == "parameter" and v.name != "solver_step"
+              and v.name == v.variable.name]
 
     def quoted(names) -> str:
         return "[" + ", ".join(f'"{n}"' for n in names) + "]"

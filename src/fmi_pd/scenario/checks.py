@@ -33,8 +33,13 @@ class CheckOutcome:
     time: float  # where the value occurred
     threshold: float | None = None  # settles: the level
     note: str = ""  # why there is no value (a bound the design could not give)
+    early: str = ""  # why the run ended before its stop time (the values are of what it ran)
 
     def describe(self) -> str:
+        """The verdict in one line; a run that ended early says so on it."""
+        return self._verdict() + (f"; the run ended early: {self.early}" if self.early else "")
+
+    def _verdict(self) -> str:
         verdict = "PASS" if self.passed else "FAIL"
         if self.note:
             return f"{verdict} {self.name}: {self.note}"
@@ -61,7 +66,8 @@ def _columns(result: np.ndarray, scenario: Scenario, signal: Sequence[str]) -> l
             columns.append(s)
             continue
         vector = sorted((n for n in names if re.fullmatch(re.escape(s) + r"\d+", n)),
-                        key=lambda n: int(n[len(s):]))
+                        key=lambda n: int(n[len(s):])) or \
+            [n for n in names if re.fullmatch(re.escape(s) + r"\[[0-9,]+\]", n)]  # x[1], ...
         if not vector:
             raise InputError(f"{scenario.path} [[check]]: no result column {s!r}")
         columns.extend(vector)
@@ -91,11 +97,13 @@ def settling_time(time: np.ndarray, values: np.ndarray, threshold: float) -> flo
 
 def evaluate_checks(scenario: Scenario, result: np.ndarray, failed: bool,
                     bounds: Mapping[str, float],
-                    unbounded: str = "the design gave no bound") -> tuple[CheckOutcome, ...]:
+                    unbounded: str = "the design gave no bound",
+                    early: str = "") -> tuple[CheckOutcome, ...]:
     """Hold `result` against the scenario's checks (``failed``: the run stopped early).
 
     A check whose bound is a design quantity missing from `bounds` fails, saying
-    `unbounded` (why the design gave none).
+    `unbounded` (why the design gave none). `early` says why a run ended before its stop
+    time (an FMU that ended the simulation, or an error): each outcome carries it.
     """
     outcomes = []
     time = result["time"]
@@ -103,7 +111,8 @@ def evaluate_checks(scenario: Scenario, result: np.ndarray, failed: bool,
         if isinstance(check.bound, str) and check.bound not in bounds:
             outcomes.append(CheckOutcome(check.name, check.kind, math.nan, math.nan,
                                          check.expect, False, math.nan, check.threshold,
-                                         note=f"no {check.bound} bound: {unbounded}"))
+                                         note=f"no {check.bound} bound: {unbounded}",
+                                         early=early))
             continue
         norm = signal_norm(result, scenario, check.signal)
         window = time >= check.after - 1e-12
@@ -125,7 +134,7 @@ def evaluate_checks(scenario: Scenario, result: np.ndarray, failed: bool,
             holds = not failed and value <= bound
         passed = holds if check.expect == "hold" else not holds
         outcomes.append(CheckOutcome(check.name, check.kind, value, bound, check.expect,
-                                     passed, at, check.threshold))
+                                     passed, at, check.threshold, early=early))
     return tuple(outcomes)
 
 

@@ -36,7 +36,7 @@ from fmi_pd.design import (
     time_scaled,
 )
 from fmi_pd.errors import InputError
-from fmi_pd.fmi import read_description
+from fmi_pd.fmi import distinct, elements, read_description
 from fmi_pd.plant import check_mapping
 from fmi_pd.scenario.expressions import parse_expression
 from fmi_pd.scenario.format import DesignSpec, ReferenceSpec, Scenario
@@ -201,6 +201,9 @@ def _expand(loop: Loop, scenario: Scenario, port: str, inputs: bool) -> list[str
     vector = [p for p in ports if re.fullmatch(re.escape(name) + r"\d+", p)]
     if vector:
         return [f"{block_name}.{p}" for p in sorted(vector, key=lambda p: int(p[len(name):]))]
+    array = [p for p in ports if re.fullmatch(re.escape(name) + r"\[[0-9,]+\]", p)]
+    if array:  # the elements of an FMI 3.0 array, in their order
+        return [f"{block_name}.{p}" for p in array]
     raise InputError(f"{scenario.path} [connect]: block {block_name!r} has no "
                      f"{'input' if inputs else 'output'} {name!r} ({', '.join(ports)})")
 
@@ -217,12 +220,14 @@ def build_loop(scenario: Scenario, gain: GainForm | None = None) -> Loop:
     """
     loop = Loop(step=scenario.step, integrator=scenario.integrator)
     plant = scenario.plant
-    readable = [*plant.y, *plant.dy, *plant.jacobian, *plant.gravity]
     fmu = plant_fmu_path(scenario)
     md = read_description(fmu)
     check_mapping(plant, md)
-    outputs = [v.name for v in md.modelVariables if v.causality == "output"]
-    outputs += [n for n in readable if n not in outputs]
+    # the plant's outputs: its Real output scalars, the variables the mapping reads and those
+    # it records (of any type), an alias of another once; its other variables are ignored
+    outputs = distinct(md, [*plant.y, *plant.dy, *plant.jacobian, *plant.gravity, *plant.record,
+                            *(e.name for e in elements(md).values()
+                              if e.causality == "output" and e.is_real)])
     start = {**plant.parameters, **scenario.plant_start}
     loop.add("plant", FMUBlock(fmu, scenario.plant_kind, start=start, outputs=outputs,
                                feedthrough=plant.feedthrough))

@@ -44,6 +44,8 @@ class RunResult:
     checks: tuple[CheckOutcome, ...]
     error: str | None = None
     bounds: Mapping[str, float] = field(default_factory=dict)
+    ended: str | None = None  # an FMU ended the run before its stop time (not an error)
+    notes: tuple[str, ...] = ()  # what the FMU blocks skipped (String outputs)
 
     @property
     def passed(self) -> bool:
@@ -95,16 +97,22 @@ def run_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, float]
     if overrides:
         scenario = scenario.with_parameters(overrides)
     loop = build_loop(scenario, gain)
-    error = None
+    error = early = None
     try:
         result = loop.run(scenario.stop_time, record_to)
+        early = str(loop.ended) if loop.ended is not None else None
     except SimulationError as exc:
         result, error = exc.result, _blame_non_finite(loop, exc)
     finally:
         loop.close()
-    checks = evaluate_checks(scenario, result, error is not None, bounds or {}, unbounded)
+    why = early or (f"it stopped at t = {result['time'][-1]:.6g} on an error (below)"
+                    if error is not None and len(result) else "")
+    checks = evaluate_checks(scenario, result, error is not None, bounds or {}, unbounded,
+                             early=why)
+    notes = tuple(n for block in loop.blocks.values() for n in getattr(block, "notes", ()))
     return RunResult(scenario=scenario.name, parameters=dict(scenario.plant.parameters),
-                     result=result, checks=checks, error=error, bounds=dict(bounds or {}))
+                     result=result, checks=checks, error=error, bounds=dict(bounds or {}),
+                     ended=early, notes=notes)
 
 
 def _blame_non_finite(loop: Any, error: SimulationError) -> str:
@@ -174,7 +182,8 @@ def _from_exit(scenario: Scenario, overrides: Mapping[str, float], bounds: Mappi
              "interrupted": f"interrupted; last completed time {last}",
              "raised": str(ended.value)}[ended.kind]
     if len(result) and "time" in result.dtype.names and len(result.dtype.names) > 1:
-        checks = evaluate_checks(scenario, result, True, bounds, unbounded)
+        checks = evaluate_checks(scenario, result, True, bounds, unbounded,
+                                 early=f"it stopped at t = {result['time'][-1]:.6g} ({ended.kind})")
     else:
         checks = failed_checks(scenario, error)
     return RunResult(scenario=scenario.name, parameters=dict(scenario.plant.parameters),

@@ -13,7 +13,7 @@ The control blocks of the paper are in :mod:`fmi_pd.blocks`.
 from fmi_pd.sim.block import Block, FunctionBlock, vector_names
 from fmi_pd.sim.fmu_block import FMUBlock
 from fmi_pd.sim.loop import AlgebraicLoopError, Loop
-from fmi_pd.sim.results import SimulationError, read_csv, read_rows, write_csv
+from fmi_pd.sim.results import RunEnd, SimulationError, read_csv, read_rows, write_csv
 from fmi_pd.sim.runners import BlockError
 from fmi_pd.sim.stepper import INTEGRATORS
 
@@ -25,6 +25,7 @@ __all__ = [
     "FMUBlock",
     "FunctionBlock",
     "Loop",
+    "RunEnd",
     "SimulationError",
     "read_csv",
     "read_rows",

@@ -1,11 +1,21 @@
 """An FMU as a block of the loop: Co-Simulation (``doStep``) or Model Exchange (master-integrated).
 
-The block's ports are the FMU's Real variables, named as in ``modelDescription.xml``: its
-inputs (causality ``input``) and, by default, its outputs (causality ``output``); any other
-variable can be read as an output too. Which outputs depend directly on which inputs comes
-from the ``ModelStructure`` (``<Outputs>`` dependencies), so the master orders an FMU before
-the blocks that read it whenever its outputs are states (a plant), and after its inputs'
-sources when they feed through (a static map such as ``BJTBias``).
+The block's ports are the FMU's Real scalars, named as in ``modelDescription.xml`` (an
+element of an FMI 3.0 array variable as ``x[2]``): its inputs (causality ``input``) and, by
+default, its outputs (causality ``output``; aliases of one variable once). Any other variable
+can be read as an output too, and so can variables of other numeric types (Integer, Boolean,
+Enumeration, ...: recorded as numbers, Booleans as 0 and 1); a String or Binary variable is
+skipped, with a note (:attr:`FMUBlock.notes`). Variables of other types the block does not
+name are ignored. Which outputs depend directly on which inputs comes from the
+``ModelStructure`` (``<Outputs>`` dependencies), so the master orders an FMU before the blocks
+that read it whenever its outputs are states (a plant), and after its inputs' sources when
+they feed through (a static map such as ``BJTBias``).
+
+A Model Exchange FMU's discrete inputs (variability ``discrete``) are set in event mode, at
+the communication points only, as FMI requires; a Co-Simulation FMU takes them with the
+others. An FMU that ends the simulation itself (``fmi2Discard`` with ``fmi2Terminated``,
+``terminateSimulation``) ends the run at that time, with its last row
+(:meth:`~fmi_pd.sim.stepper.Stepper.end`).
 
 Optionally the block also outputs a Jacobian of some of its variables with respect to others,
 from ``fmi2GetDirectionalDerivative`` (e.g. the ``J`` of eq. 56 for the scheme of Figure 5).
@@ -22,14 +32,18 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 
-from fmi_pd.errors import FMUError, InputError
+from fmi_pd.errors import InputError
 from fmi_pd.fmi import (
     FMUBinaryBase,
     FMUInstanceBase,
+    TerminateRequested,
+    distinct,
+    elements,
+    find_element,
     handle_event,
     initialize,
-    is_real_scalar,
     load_binary,
+    n_event_indicators,
     open_fmu,
     read_description,
     state_names,
@@ -60,8 +74,9 @@ class FMUBlock(Block):
         Values set after instantiation, before initialization: parameters, start values of
         states, initial inputs.
     outputs : sequence of str, optional
-        The variables the block outputs (and the run records); all causality ``output``
-        variables by default.
+        The variables the block outputs (and the run records): Reals, and other numeric types
+        (recorded as numbers); String and Binary ones are skipped with a note. By default
+        every Real causality ``output`` scalar (an alias of another once).
     sample_time : float, optional
         CS only: communication step of this FMU, a multiple of the master step (default: the
         master step). Its outputs are held between its steps.
@@ -83,8 +98,12 @@ class FMUBlock(Block):
     ----------
     input_names, output_names : tuple of str
         The ports.
+    discrete_inputs : frozenset of str
+        The inputs of variability ``discrete`` (ME: set in event mode).
     state_names : tuple of str
         The continuous states (ME), in the order of ``fmi2GetContinuousStates``.
+    notes : tuple of str
+        What the block skipped of what it was asked (String outputs), one sentence each.
     """
 
     def __init__(self, fmu: str | Path, kind: str = "CS", *,
@@ -108,23 +127,44 @@ class FMUBlock(Block):
         if (md.coSimulation if kind == "CS" else md.modelExchange) is None:
             raise InputError(f"{self.fmu.name}: has no "
                              f"{'Co-Simulation' if kind == 'CS' else 'Model Exchange'} interface")
-        variables = {v.name: v for v in md.modelVariables}
+        scalars = elements(md)
+
+        def element(name: str, what: str):
+            found = find_element(md, name)
+            if found is None:
+                raise InputError(f"{self.fmu.name}: {what}: no variable named {name!r}")
+            if found.size > 1 and name == found.variable.name:
+                raise InputError(f"{self.fmu.name}: {what}: {name!r} is an array of "
+                                 f"{found.size} elements; name them: {found.variable.name}[1], ...")
+            return found
 
         def real(name: str, what: str) -> str:
-            if name not in variables:
-                raise InputError(f"{self.fmu.name}: {what}: no variable named {name!r}")
-            variable = variables[name]
-            if not is_real_scalar(variable):
-                raise InputError(f"{self.fmu.name}: {what}: {name!r} is not a Real variable "
-                                 f"(a scalar Real or Float64)")
-            return name
+            found = element(name, what)
+            if not found.is_real:
+                raise InputError(f"{self.fmu.name}: {what}: {name!r} is {found.type}, not a Real "
+                                 f"variable (a Real or Float64)")
+            return found.name
 
         self.start_values = {real(k, "start"): float(v) for k, v in (start or {}).items()}
-        self.input_names = tuple(v.name for v in md.modelVariables
-                                 if v.causality == "input" and is_real_scalar(v))
-        selected = tuple(real(n, "outputs") for n in outputs) if outputs is not None else \
-            tuple(v.name for v in md.modelVariables
-                  if v.causality == "output" and is_real_scalar(v))
+        inputs = [e for e in scalars.values()
+                  if e.causality == "input" and e.is_real and not e.clocked]
+        self.input_names = tuple(e.name for e in inputs)
+        self.discrete_inputs = frozenset(e.name for e in inputs if e.variability == "discrete")
+        notes: list[str] = []
+        if outputs is None:
+            selected = tuple(distinct(md, [e.name for e in scalars.values()
+                                           if e.causality == "output" and e.is_real]))
+        else:
+            chosen = []
+            for name in outputs:
+                found = element(name, "outputs")
+                if found.is_numeric:
+                    chosen.append(found.name)
+                else:
+                    notes.append(f"{self.fmu.name}: {found.name!r} is a {found.type} variable: "
+                                 f"not recorded (a result holds numbers)")
+            selected = tuple(chosen)
+        self.notes = tuple(notes)
         self.variable_outputs = selected
         self.state_names = tuple(state_names(md))
 
@@ -142,22 +182,23 @@ class FMUBlock(Block):
         if len(set(self.output_names)) != len(self.output_names):
             raise InputError(f"{self.fmu.name}: output names repeat: {list(self.output_names)}")
 
-        # Direct feedthrough, from <ModelStructure><Outputs> (no entry: depends on all inputs).
+        # Direct feedthrough, from <ModelStructure><Outputs> (no entry: depends on all inputs;
+        # an array variable's dependencies are those of each of its elements).
         inputs = set(self.input_names)
         structure = {u.variable.name: u.dependencies for u in md.outputs}
         feeds: set[str] = set()
         for name in selected:
-            deps = structure.get(name)
+            deps = structure.get(scalars[name].variable.name)
             if deps is None:  # not listed, or listed without dependencies: all inputs
                 feeds |= inputs
             else:
-                feeds |= {d.name for d in deps} & inputs
+                feeds |= {e for d in deps for e in _element_names(scalars, d)} & inputs
         if self.jacobian is not None:
             feeds |= inputs
         if feedthrough is not None:  # the user's word, for FMUs with no ModelStructure info
             feeds = set(inputs) if feedthrough else set()
         self.feedthrough = frozenset(feeds)
-        self.n_event_indicators = int(md.numberOfEventIndicators or 0)
+        self.n_event_indicators = n_event_indicators(md)
         self._binary: FMUBinaryBase | None = None
 
     # -- the Block protocol -------------------------------------------------------------
@@ -224,6 +265,12 @@ class FMUBlock(Block):
         return f"FMUBlock({str(self.fmu)!r}, kind={self.kind!r})"
 
 
+def _element_names(scalars: Mapping[str, Any], variable: Any) -> list[str]:
+    """The names of the scalars of `variable` (itself, or the elements of an array)."""
+    return [name for name, e in scalars.items() if e.variable is variable] \
+        if getattr(variable, "dimensions", None) else [variable.name]
+
+
 class FMURunner(Runner):
     """Drives one FMU instance: outputs into the signal vector, inputs from it, steps.
 
@@ -244,11 +291,20 @@ class FMURunner(Runner):
             raise self.failed(exc) from exc
         loop = run.loop
         lo = run.slot[(name, block.output_names[0])] if block.output_names else 1
-        self.outputs = self.instance.real_values(block.variable_outputs, run.values, lo)
+        self.outputs = self.instance.numeric_values(block.variable_outputs, run.values, lo)
         self.connected = [p for p in block.input_names if (name, p) in loop.sources]
-        self.inputs = self.instance.real_values(self.connected)
+        # ME: discrete inputs change in event mode only (_set_discrete_inputs); CS: any time
+        discrete = [p for p in self.connected if p in block.discrete_inputs] if self.me else []
+        continuous = [p for p in self.connected if p not in discrete]
+        self.inputs = self.instance.real_values(continuous)
         self.inputs.array[:] = np.nan  # so that the first _set_inputs sets every value
-        self.pairs = [(j, run.slot[loop.sources[(name, p)]]) for j, p in enumerate(self.connected)]
+        self.pairs = [(j, run.slot[loop.sources[(name, p)]]) for j, p in enumerate(continuous)]
+        self.discrete = self.instance.real_values(discrete) if discrete else None
+        if self.discrete is not None:
+            self.discrete.array[:] = np.nan
+            self.discrete_pairs = [(j, run.slot[loop.sources[(name, p)]])
+                                   for j, p in enumerate(discrete)]
+        self.ended = False  # the FMU asked to end the simulation
         # Inputs are set before reading outputs when some feed through, and always for an ME
         # FMU without states (a function block: nothing else would set them).
         self.feeds_through = bool(block.feedthrough_inputs() & set(self.connected)) or (
@@ -289,7 +345,8 @@ class FMURunner(Runner):
 
     # -- the steps ------------------------------------------------------------------------
     def begin_step(self, n: int, t: float) -> None:
-        """ME: time and states at t_n; after an accepted step, completedIntegratorStep."""
+        """ME: time and states at t_n; after an accepted step, completedIntegratorStep (an
+        FMU that asks to terminate there, or in its event iteration, ends the run at t_n)."""
         instance = self.instance
         self.active.value = self.index
         try:
@@ -299,11 +356,35 @@ class FMURunner(Runner):
             if n > 0:
                 enter_event_mode, terminate = instance.completed_integrator_step()
                 if terminate:
-                    raise FMUError(f"FMU '{self.name}' asked to terminate the simulation")
-                if enter_event_mode and handle_event(instance):
+                    self._end(t)
+                elif enter_event_mode and handle_event(instance):
                     self.read_initial_state()
+        except TerminateRequested:
+            self._end(t)
         except Exception as exc:
             raise self.failed(exc) from exc
+
+    def _end(self, time: float) -> None:
+        """The FMU asked to end the simulation at `time`: the run ends there, with the row
+        of the last grid point it reached (:meth:`~fmi_pd.sim.stepper.Stepper.end`)."""
+        self.ended = True
+        self.run.end(self.name, time)
+
+    def _set_discrete_inputs(self, t: float) -> None:
+        """ME, at t_n: the connected discrete inputs, when one changed, in event mode with the
+        event iteration (FMI lets Model Exchange change them there only)."""
+        values, current, changed = self.run.values, self.discrete.values, False
+        for j, slot in self.discrete_pairs:
+            value = values[slot]
+            if current[j] != value:
+                current[j] = value
+                changed = True
+        if changed:
+            try:
+                if handle_event(self.instance, self.discrete):
+                    self.read_initial_state()
+            except TerminateRequested:
+                self._end(t)
 
     def begin_stage(self, t: float) -> None:
         """ME: time and states of an integrator stage."""
@@ -323,6 +404,8 @@ class FMURunner(Runner):
         try:
             if self.feeds_through:
                 self._set_inputs()
+                if self.discrete is not None and n >= 0:
+                    self._set_discrete_inputs(t)
             self.outputs.get()
             if self.jacobian is not None:
                 self._jacobian()
@@ -368,6 +451,8 @@ class FMURunner(Runner):
         try:
             if row == 0 or self.inputs_change_at_stages:
                 self._set_inputs()
+            if row == 0 and self.discrete is not None:
+                self._set_discrete_inputs(t)
             self.instance.get_derivatives(self.slope_ptrs[row])
         except Exception as exc:
             raise self.failed(exc) from exc
@@ -386,6 +471,8 @@ class FMURunner(Runner):
         self.active.value = self.index
         try:
             self.instance.do_step(t, self.step)
+        except TerminateRequested as end:  # where it says it got to (if it does not: t_n)
+            self._end(end.time if end.time is not None else t)
         except Exception as exc:
             raise self.failed(exc) from exc
 
@@ -400,5 +487,10 @@ class FMURunner(Runner):
                 values[lo + i * m + j] = column[i]
 
     def free(self) -> None:
-        """Free the FMU instance."""
+        """Free the FMU instance (terminated first when it asked to end the simulation)."""
+        if self.ended:
+            try:
+                self.instance.terminate()
+            except Exception:  # it ended already; freeing it is what matters
+                pass
         self.instance.free()

@@ -71,6 +71,7 @@ import numpy as np
 
 from fmi_pd.errors import InputError
 from fmi_pd.sim.block import Block, check_name
+from fmi_pd.sim.results import RunEnd
 from fmi_pd.sim.stepper import INTEGRATORS, Stepper, steps
 
 __all__ = ["Loop", "AlgebraicLoopError", "INTEGRATORS"]
@@ -128,6 +129,8 @@ class Loop:
         if integrator not in INTEGRATORS:
             raise InputError(f"integrator: must be one of {INTEGRATORS}, got {integrator!r}")
         self.step, self.start_time, self.integrator = float(step), float(start_time), integrator
+        #: After :meth:`run`: which FMU ended that run before its stop time, or None.
+        self.ended: RunEnd | None = None
         self.blocks: dict[str, Block] = {}
         self.sources: dict[tuple[str, str], tuple[str, str]] = {}  # (dst, port) -> (src, port)
         for name, block in (blocks or {}).items():
@@ -258,7 +261,9 @@ class Loop:
         Returns
         -------
         numpy.ndarray
-            Structured, one row per grid point (``N + 1`` rows), fields :meth:`signal_names`.
+            Structured, one row per grid point (``N + 1`` rows), fields :meth:`signal_names`;
+            fewer when an FMU ended the simulation itself (then :attr:`ended` says which and
+            when, and the last row is that of the last grid point it reached).
 
         Raises
         ------
@@ -269,9 +274,12 @@ class Loop:
         """
         n_steps = steps(float(stop_time) - self.start_time, self.step, "stop_time - start_time",
                         minimum=0)
+        self.ended = None
         run = Stepper(self, n_steps, record_to)
         try:
-            return run.simulate()
+            result = run.simulate()
+            self.ended = run.ended
+            return result
         finally:
             run.free()
 

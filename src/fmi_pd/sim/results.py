@@ -18,6 +18,7 @@ import ctypes
 import json
 import mmap
 import struct
+from dataclasses import dataclass
 from os import PathLike
 from typing import Sequence
 
@@ -26,7 +27,8 @@ import numpy as np
 from fmi_pd.errors import FmiPdError
 from fmi_pd.files import atomic_write
 
-__all__ = ["Recorder", "SimulationError", "result_dtype", "read_rows", "write_csv", "read_csv"]
+__all__ = ["Recorder", "RunEnd", "SimulationError", "result_dtype", "read_rows", "write_csv",
+           "read_csv"]
 
 # The header of a file of rows: magic, rows written, active block, length of the JSON names.
 _HEADER = struct.Struct("<qqqq")
@@ -149,6 +151,31 @@ def read_rows(path: str | PathLike) -> tuple[np.ndarray, str | None]:
     result = np.ascontiguousarray(rows).view(dtype).reshape(len(rows) // max(columns, 1)).copy()
     blocks = header["blocks"]
     return result, (blocks[active] if 0 <= active < len(blocks) else None)
+
+
+@dataclass(frozen=True)
+class RunEnd:
+    """An FMU ended the run itself before its stop time (``fmi2Discard`` with
+    ``fmi2Terminated``, or ``terminateSimulation``): a clean end, not a failure; the result
+    holds every row up to it.
+
+    Attributes
+    ----------
+    block : str
+        The FMU's block.
+    time : float
+        Where it ended.
+    stop_time : float
+        Where the run would have ended.
+    """
+
+    block: str
+    time: float
+    stop_time: float
+
+    def __str__(self) -> str:
+        return (f"the FMU ended the simulation at t = {self.time:.6g} (block '{self.block}'; "
+                f"the stop time is {self.stop_time:.6g})")
 
 
 class SimulationError(FmiPdError):

@@ -7,12 +7,13 @@ The step loop is the timing that :mod:`fmi_pd.sim.loop` documents (phases 1-6 at
 from __future__ import annotations
 
 import ctypes
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fmi_pd.errors import InputError
-from fmi_pd.sim.results import Recorder, SimulationError
+from fmi_pd.sim.results import Recorder, RunEnd, SimulationError
 from fmi_pd.sim.runners import BlockError, Runner
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -40,11 +41,19 @@ class Stepper:
     outputs, contiguous) is where Python blocks write their outputs and the FMUs' get
     functions write theirs; a recorded row is a copy of it. The continuous states of all
     integrated blocks are one vector :attr:`state`; :attr:`slopes` holds the RK4 stages.
+
+    Attributes
+    ----------
+    last : int
+        The index of the last row: ``n_steps``, or where an FMU ended the run (:meth:`end`).
+    ended : RunEnd or None
+        Which FMU ended the run, and when.
     """
 
     def __init__(self, loop: Loop, n_steps: int, record_to: str | None = None) -> None:
         self.loop, self.n_steps = loop, n_steps
         self.t0, self.h = loop.start_time, loop.step
+        self.last, self.ended = n_steps, None
         order = loop.validate()
         for block in loop.blocks.values():
             block.start(self.t0, self.h)
@@ -149,7 +158,7 @@ class Stepper:
                     data = recorder.chunk(n // chunk_rows)
                 data[row] = vector
                 count.value = n + 1
-                if n == n_steps:
+                if n >= self.last:      # the stop time, or an FMU ended the run (end)
                     break
                 for f in update:        # 4. discrete updates at sample hits
                     f(n, t)
@@ -161,12 +170,22 @@ class Stepper:
                     integrate(n, t)     # 6. continuous states to t_{n+1}
                 for f in advance:       # 6. doStep(t_n, T)
                     f(n, t)
+                if self.last <= n:      # an FMU ended the run before t_{n+1}
+                    break
         except Exception as exc:
             where, cause = (exc.block, exc.cause) if isinstance(exc, BlockError) else \
                 ("master", exc)
             raise SimulationError(f"run stopped at t = {t:.17g} in block '{where}': {cause}",
                                   self.recorder.result(), t, where) from cause
         return self.recorder.result()
+
+    def end(self, block: str, time: float) -> None:
+        """Block `block` (an FMU) ended the simulation at `time`: the run's last row is the
+        last grid point not after it (the earliest end, when several FMUs end it)."""
+        row = max(0, math.floor((time - self.t0) / self.h + 1e-9))
+        if row < self.last:
+            self.last = row
+            self.ended = RunEnd(block, float(time), self.t0 + self.n_steps * self.h)
 
     def _stage(self, t: float, row: int) -> None:
         """Evaluate the stage blocks at stage time `t` and write the derivatives into ``row``."""
