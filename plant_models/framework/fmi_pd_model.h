@@ -1,6 +1,7 @@
 /*
  * What a plant model sees: its variables (the generated struct `Variables`, one double per
- * variable declared in model.toml) and the one function it defines.
+ * variable declared in model.toml, an array of doubles per array state; Integer and Boolean
+ * outputs are doubles too) and the one function it defines.
  */
 #ifndef FMI_PD_MODEL_H
 #define FMI_PD_MODEL_H
@@ -20,13 +21,21 @@ void model_equations(double time, Variables *v);
 /* The role of a variable, from its table in model.toml. */
 typedef enum { KIND_PARAMETER, KIND_INPUT, KIND_STATE, KIND_DERIVATIVE, KIND_OUTPUT } VariableKind;
 
+/* The type of a variable: Real (FMI 3.0 Float64), Integer (Int32) or Boolean. */
+typedef enum { TYPE_REAL, TYPE_INTEGER, TYPE_BOOLEAN } VariableType;
+
+/* One scalar: a scalar variable, or one element of an array state (a slot). */
 typedef struct {
-    const char *name;
-    size_t offset; /* offsetof(Variables, field) */
+    const char *name;  /* FMI 2.0 name: "y", "x[2]", "der(x[2])" */
+    size_t offset;     /* offsetof(Variables, field) (+ the element's offset) */
     VariableKind kind;
+    VariableType type;
+    int discrete;      /* a discrete input (Model Exchange: set in Event Mode only) */
+    unsigned size;     /* the number of elements of its variable (1: a scalar) */
+    unsigned element;  /* its index in its variable (0 for the first, the FMI 3.0 vr) */
 } VariableInfo;
 
-/* Generated tables (model_variables.c), indexed by value reference. */
+/* Generated tables (model_variables.c), indexed by slot (the FMI 2.0 value reference). */
 extern const VariableInfo model_variables[N_VARIABLES];
 extern const Variables model_start;
 extern const unsigned model_states[N_STATES + 1];      /* value references of the states */

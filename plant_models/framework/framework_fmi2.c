@@ -141,6 +141,9 @@ const FmiVersion fmi_version = {
     .n_indicators_argument = "ni",
     .seed_argument = "dvKnown",
     .has_time_variable = 0,
+    .has_arrays = 0,
+    .boolean_size = sizeof(fmi2Boolean),
+    .event_mode = EventMode,
     .serial_magic = 0x46504d44u, /* "FPMD" */
     .before_initialization = Instantiated | InitializationMode,
     .state_names = {"start/end", "instantiated", "initialization mode", "event mode",
@@ -258,36 +261,50 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     return fmi2_status(set_reals(m, function, vr, nvr, value, nvr));
 }
 
-/* The plants have only Real variables: any other value reference is unknown. */
-static fmi2Status no_variables_of_type(const Instance *m, const char *function,
-                                       const fmi2ValueReference vr[], size_t nvr)
-{
-    if (nvr == 0) return fmi2OK;
-    REQUIRE_POINTER(vr, "the value-reference array");
-    return fmi2_status(error(m, "%s: unknown value reference %u (this FMU has only Real "
-                                "variables)",
-                             function, vr[0]));
-}
-
-#define GET_SET_NONE(Type)                                                                   \
+/* Integer and Boolean variables (outputs: they are computed, so setting them is an error). */
+#define GET_SET(Type, TYPE)                                                                  \
     fmi2Status fmi2Get##Type(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,     \
                              fmi2##Type value[])                                             \
     {                                                                                        \
         BEGIN_FUNCTION(fmi2Get##Type);                                                       \
-        (void)value;                                                                         \
-        return no_variables_of_type(m, function, vr, nvr);                                   \
+        return fmi2_status(get_values(m, function, TYPE, vr, nvr, value, nvr));              \
     }                                                                                        \
     fmi2Status fmi2Set##Type(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,     \
                              const fmi2##Type value[])                                       \
     {                                                                                        \
         BEGIN_FUNCTION(fmi2Set##Type);                                                       \
-        (void)value;                                                                         \
-        return no_variables_of_type(m, function, vr, nvr);                                   \
+        return fmi2_status(set_values(m, function, TYPE, vr, nvr, value, nvr));              \
     }
 
-GET_SET_NONE(Integer)
-GET_SET_NONE(Boolean)
-GET_SET_NONE(String)
+GET_SET(Integer, TYPE_INTEGER)
+GET_SET(Boolean, TYPE_BOOLEAN)
+
+/* The plants have no String variables: any value reference is unknown. */
+static fmi2Status no_strings(const Instance *m, const char *function,
+                             const fmi2ValueReference vr[], size_t nvr)
+{
+    if (nvr == 0) return fmi2OK;
+    REQUIRE_POINTER(vr, "the value-reference array");
+    return fmi2_status(error(m, "%s: unknown value reference %u (this FMU has no String "
+                                "variables)",
+                             function, vr[0]));
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[])
+{
+    BEGIN_FUNCTION(fmi2GetString);
+    (void)value;
+    return no_strings(m, function, vr, nvr);
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[])
+{
+    BEGIN_FUNCTION(fmi2SetString);
+    (void)value;
+    return no_strings(m, function, vr, nvr);
+}
 
 /* ----------------------------------------------------------------- FMU states -- */
 
@@ -355,8 +372,9 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
 {
     BEGIN_FUNCTION(fmi2NewDiscreteStates);
     REQUIRE_POINTER(eventInfo, "eventInfo");
-    eventInfo->newDiscreteStatesNeeded = fmi2False; /* the plants have no events */
-    eventInfo->terminateSimulation = fmi2False;
+    if (update(m, function) != OK) return fmi2Error;
+    eventInfo->newDiscreteStatesNeeded = fmi2False; /* no state events; discrete inputs */
+    eventInfo->terminateSimulation = termination_requested(m) ? fmi2True : fmi2False;
     eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
     eventInfo->valuesOfContinuousStatesChanged = fmi2False;
     eventInfo->nextEventTimeDefined = fmi2False;
@@ -381,7 +399,9 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
     REQUIRE_POINTER(terminateSimulation, "terminateSimulation");
     *enterEventMode = fmi2False;
     *terminateSimulation = fmi2False;
-    return fmi2_status(update(m, function));
+    if (update(m, function) != OK) return fmi2Error;
+    if (termination_requested(m)) *terminateSimulation = fmi2True;
+    return fmi2OK;
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
@@ -447,13 +467,23 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     return fmi2_status(no_output_derivatives(m, function, nvr));
 }
 
-/* Advance from the communication point by h with ceil(h / solver_step) equal RK4 substeps. */
+/* Advance from the communication point by h with ceil(h / solver_step) equal RK4 substeps.
+   A model that asks to end the simulation at the end of the step returns fmi2Discard, and
+   fmi2GetBooleanStatus(fmi2Terminated) says so (the step itself is complete:
+   fmi2LastSuccessfulTime is its end). */
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     BEGIN_FUNCTION(fmi2DoStep);
     (void)noSetFMUStatePriorToCurrentPoint;
-    return fmi2_status(do_step(m, function, currentCommunicationPoint, communicationStepSize));
+    if (do_step(m, function, currentCommunicationPoint, communicationStepSize) != OK)
+        return fmi2Error;
+    if (termination_requested(m)) {
+        m->terminated = 1;
+        m->s.state = StepFailed;
+        return fmi2Discard;
+    }
+    return fmi2OK;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c)
@@ -507,7 +537,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
     fmi2Status status;
     BEGIN_FUNCTION(fmi2GetBooleanStatus);
     status = status_of_kind(m, function, s, fmi2Terminated, value);
-    if (status == fmi2OK) *value = fmi2False;
+    if (status == fmi2OK) *value = m->terminated ? fmi2True : fmi2False;
     return status;
 }
 

@@ -16,11 +16,13 @@
  * fmi3Functions.h (the build takes it from fmpy), which also marks every FMI function for
  * export: built with -fvisibility=hidden, the library exports the FMI API and nothing else.
  *
- * Value references are those of the FMI 2.0 build (0 .. N_VARIABLES - 1, all Float64); the
- * independent variable `time`, which FMI 3.0 requires to be declared, has value reference
- * TIME_VR = N_VARIABLES. The plants have no events, clocks, structural parameters or
- * variables of other types: the functions for those exist (importers bind every FMI 3.0
- * function) and return fmi3Error for anything but an empty request.
+ * Value references are those of the FMI 2.0 build (the slots 0 .. N_VARIABLES - 1); an array
+ * state is one Float64 array variable whose value reference is its first slot, and whose
+ * values are its elements. The independent variable `time`, which FMI 3.0 requires to be
+ * declared, has value reference TIME_VR = N_VARIABLES. Variables are Float64, Int32 or
+ * Boolean. The plants have no state events, clocks or structural parameters, nor variables of
+ * the other types: the functions for those exist (importers bind every FMI 3.0 function) and
+ * return fmi3Error for anything but an empty request.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -184,6 +186,9 @@ const FmiVersion fmi_version = {
     .n_indicators_argument = "nEventIndicators",
     .seed_argument = "seed",
     .has_time_variable = 1,
+    .has_arrays = 1,
+    .boolean_size = sizeof(fmi3Boolean),
+    .event_mode = EventMode,
     .serial_magic = 0x33504d44u, /* "DMP3" */
     .before_initialization = Instantiated | InitializationMode,
     .state_names = {"start/end", "instantiated", "configuration mode", "initialization mode",
@@ -357,22 +362,56 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
         set_reals(m, function, valueReferences, nValueReferences, values, nValues));
 }
 
-/* The plants have only Float64 variables: a value reference of any other type is unknown. */
+fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                        size_t nValueReferences, fmi3Int32 values[], size_t nValues)
+{
+    BEGIN_FUNCTION(fmi3GetInt32);
+    return fmi3_status(get_values(m, function, TYPE_INTEGER, valueReferences, nValueReferences,
+                                  values, nValues));
+}
+
+fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                        size_t nValueReferences, const fmi3Int32 values[], size_t nValues)
+{
+    BEGIN_FUNCTION(fmi3SetInt32);
+    return fmi3_status(set_values(m, function, TYPE_INTEGER, valueReferences, nValueReferences,
+                                  values, nValues));
+}
+
+fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, fmi3Boolean values[], size_t nValues)
+{
+    BEGIN_FUNCTION(fmi3GetBoolean);
+    return fmi3_status(get_values(m, function, TYPE_BOOLEAN, valueReferences, nValueReferences,
+                                  values, nValues));
+}
+
+fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, const fmi3Boolean values[], size_t nValues)
+{
+    BEGIN_FUNCTION(fmi3SetBoolean);
+    return fmi3_status(set_values(m, function, TYPE_BOOLEAN, valueReferences, nValueReferences,
+                                  values, nValues));
+}
+
+/* The plants have only Float64, Int32 and Boolean variables: a value reference of any other
+   type is unknown. */
 static fmi3Status no_variables_of_type(const Instance *m, const char *function,
                                        const char *type, const fmi3ValueReference vr[],
                                        size_t nvr)
 {
     if (nvr == 0) return fmi3OK;
     REQUIRE_POINTER(vr, "the value-reference array");
-    if (vr[0] < N_VARIABLES)
-        return fmi3_status(error(m, "%s: variable '%s' (value reference %u) is a Float64, not "
-                                    "a %s",
-                                 function, model_variables[vr[0]].name, (unsigned)vr[0], type));
+    if (vr[0] < N_VARIABLES && model_variables[vr[0]].element == 0) {
+        const char *actual = variable_type_name(model_variables[vr[0]].type);
+        return fmi3_status(error(m, "%s: variable '%s' (value reference %u) is %s %s, not %s %s",
+                                 function, model_variables[vr[0]].name, (unsigned)vr[0],
+                                 article(actual), actual, article(type), type));
+    }
     if (vr[0] == TIME_VR)
-        return fmi3_status(error(m, "%s: 'time' (value reference %u) is a Float64, not a %s",
-                                 function, (unsigned)vr[0], type));
-    return fmi3_status(error(m, "%s: unknown value reference %u (this FMU has only Float64 "
-                                "variables, 0..%u)",
+        return fmi3_status(error(m, "%s: 'time' (value reference %u) is a Float64, not %s %s",
+                                 function, (unsigned)vr[0], article(type), type));
+    return fmi3_status(error(m, "%s: unknown value reference %u (this FMU has 0..%u)",
                              function, (unsigned)vr[0], TIME_VR));
 }
 
@@ -400,11 +439,9 @@ GET_SET_NONE(Int8)
 GET_SET_NONE(UInt8)
 GET_SET_NONE(Int16)
 GET_SET_NONE(UInt16)
-GET_SET_NONE(Int32)
 GET_SET_NONE(UInt32)
 GET_SET_NONE(Int64)
 GET_SET_NONE(UInt64)
-GET_SET_NONE(Boolean)
 GET_SET_NONE(String)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],
@@ -624,13 +661,15 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     REQUIRE_POINTER(valuesOfContinuousStatesChanged, "valuesOfContinuousStatesChanged");
     REQUIRE_POINTER(nextEventTimeDefined, "nextEventTimeDefined");
     REQUIRE_POINTER(nextEventTime, "nextEventTime");
-    *discreteStatesNeedUpdate = fmi3False; /* the plants have no events */
+    *discreteStatesNeedUpdate = fmi3False; /* no state events; discrete inputs */
     *terminateSimulation = fmi3False;
     *nominalsOfContinuousStatesChanged = fmi3False;
     *valuesOfContinuousStatesChanged = fmi3False;
     *nextEventTimeDefined = fmi3False;
     *nextEventTime = 0.0;
-    return fmi3_status(update(m, function));
+    if (update(m, function) != OK) return fmi3Error;
+    if (termination_requested(m)) *terminateSimulation = fmi3True;
+    return fmi3OK;
 }
 
 /* ------------------------------------------------------------- Model Exchange -- */
@@ -653,7 +692,9 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
     REQUIRE_POINTER(terminateSimulation, "terminateSimulation");
     *enterEventMode = fmi3False;
     *terminateSimulation = fmi3False;
-    return fmi3_status(update(m, function));
+    if (update(m, function) != OK) return fmi3Error;
+    if (termination_requested(m)) *terminateSimulation = fmi3True;
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
@@ -757,7 +798,11 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     *earlyReturn = fmi3False;
     *lastSuccessfulTime = m->s.time;
     status = do_step(m, function, currentCommunicationPoint, communicationStepSize);
-    if (status == OK) *lastSuccessfulTime = m->s.time;
+    if (status == OK) {
+        *lastSuccessfulTime = m->s.time;
+        /* the model asks to end the simulation at the end of this (complete) step */
+        if (termination_requested(m)) *terminateSimulation = fmi3True;
+    }
     return fmi3_status(status);
 }
 

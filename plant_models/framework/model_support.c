@@ -229,6 +229,7 @@ void reset_instance(Instance *m)
     m->s.state = Instantiated;
     m->s.dirty = 1;
     m->last_successful_time = 0.0;
+    m->terminated = 0;
 }
 
 Status set_debug_logging(Instance *m, const char *function, int on, size_t n,
@@ -279,32 +280,104 @@ Status exit_initialization(Instance *m, const char *function)
 
 /* ------------------------------------------------------- getting and setting -- */
 
-/* The value references and the value count of a Float64 call; `time` (where the version has
-   it) only where `time_readable`. */
-static Status check_references(const Instance *m, const char *function, const unsigned vr[],
-                               size_t nvr, const void *values, size_t n_values,
-                               int time_readable)
+const char *variable_type_name(VariableType type)
+{
+    int fmi3 = fmi_version.has_arrays;
+    switch (type) {
+    case TYPE_REAL: return fmi3 ? "Float64" : "Real";
+    case TYPE_INTEGER: return fmi3 ? "Int32" : "Integer";
+    case TYPE_BOOLEAN: return "Boolean";
+    }
+    return "variable";
+}
+
+const char *article(const char *word)
+{
+    return word[0] != '\0' && strchr("AEIOU", word[0]) != NULL ? "an" : "a";
+}
+
+/* The number of values of value reference `vr` (a valid one): its variable's elements where
+   a value reference is a whole array (FMI 3.0), else 1. */
+static size_t values_of(unsigned vr)
+{
+    if (vr == TIME_VR && fmi_version.has_time_variable) return 1;
+    return fmi_version.has_arrays ? model_variables[vr].size : 1;
+}
+
+/* The value references of a get or set of `type` and the count of their values; `time`
+   (where the version has it) only where `time_readable`. */
+static Status check_references(const Instance *m, const char *function, VariableType type,
+                               const unsigned vr[], size_t nvr, const void *values,
+                               size_t n_values, int time_readable)
 {
     /* the highest value reference */
     const unsigned last = fmi_version.has_time_variable ? TIME_VR : (unsigned)N_VARIABLES - 1;
-    size_t i;
-    if (n_values != nvr)
-        return error(m, "%s: nValues = %lu, but %lu value references were given (every "
-                        "variable of this FMU is a scalar)",
-                     function, (unsigned long)n_values, (unsigned long)nvr);
-    if (nvr == 0) return OK;
-    REQUIRE_POINTER(vr, function, "the value-reference array");
-    REQUIRE_POINTER(values, function, "the value array");
+    size_t i, count = 0;
+    if (nvr > 0) REQUIRE_POINTER(vr, function, "the value-reference array");
     for (i = 0; i < nvr; i++) {
         if (vr[i] == TIME_VR && fmi_version.has_time_variable) {
-            if (time_readable) continue;
-            return error(m, "%s: value reference %u is the independent variable 'time', "
-                            "which cannot be used here",
-                         function, vr[i]);
-        }
-        if (vr[i] >= N_VARIABLES)
+            if (!time_readable)
+                return error(m, "%s: value reference %u is the independent variable 'time', "
+                                "which cannot be used here",
+                             function, vr[i]);
+            if (type != TYPE_REAL)
+                return error(m, "%s: 'time' (value reference %u) is a Float64, not a %s",
+                             function, vr[i], variable_type_name(type));
+        } else if (vr[i] >= N_VARIABLES ||
+                   (fmi_version.has_arrays && model_variables[vr[i]].element != 0)) {
             return error(m, "%s: unknown value reference %u (this FMU has 0..%u)", function,
                          vr[i], last);
+        } else if (model_variables[vr[i]].type != type) {
+            const char *actual = variable_type_name(model_variables[vr[i]].type);
+            return error(m, "%s: variable '%s' (value reference %u) is %s %s, not %s %s",
+                         function, model_variables[vr[i]].name, vr[i], article(actual), actual,
+                         article(variable_type_name(type)), variable_type_name(type));
+        }
+        count += values_of(vr[i]);
+    }
+    if (n_values != count)
+        return error(m, "%s: nValues = %lu, but %lu value references were given (with %lu "
+                        "values)",
+                     function, (unsigned long)n_values, (unsigned long)nvr,
+                     (unsigned long)count);
+    if (count > 0) REQUIRE_POINTER(values, function, "the value array");
+    return OK;
+}
+
+/* Value j of `values`, an array of `type` of the version, as a double and back. */
+static double load(VariableType type, const void *values, size_t j)
+{
+    if (type == TYPE_REAL) return ((const double *)values)[j];
+    if (type == TYPE_INTEGER) return (double)((const int *)values)[j];
+    if (fmi_version.boolean_size == 1) return ((const unsigned char *)values)[j] != 0;
+    return ((const int *)values)[j] != 0;
+}
+
+static void store(VariableType type, void *values, size_t j, double x)
+{
+    if (type == TYPE_REAL)
+        ((double *)values)[j] = x;
+    else if (type == TYPE_INTEGER)
+        ((int *)values)[j] = (int)x;
+    else if (fmi_version.boolean_size == 1)
+        ((unsigned char *)values)[j] = x != 0.0;
+    else
+        ((int *)values)[j] = x != 0.0;
+}
+
+Status get_values(Instance *m, const char *function, VariableType type, const unsigned vr[],
+                  size_t nvr, void *values, size_t n_values)
+{
+    size_t i, k, j = 0;
+    if (check_references(m, function, type, vr, nvr, values, n_values, 1) != OK) return Error;
+    if (m->s.state != ErrorState && update(m, function) != OK) return Error;
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] == TIME_VR && fmi_version.has_time_variable) {
+            store(type, values, j++, m->s.time);
+            continue;
+        }
+        for (k = 0; k < values_of(vr[i]); k++)
+            store(type, values, j++, *variable_value(&m->s.v, vr[i] + (unsigned)k));
     }
     return OK;
 }
@@ -312,12 +385,7 @@ static Status check_references(const Instance *m, const char *function, const un
 Status get_reals(Instance *m, const char *function, const unsigned vr[], size_t nvr,
                  double values[], size_t n_values)
 {
-    size_t i;
-    if (check_references(m, function, vr, nvr, values, n_values, 1) != OK) return Error;
-    if (m->s.state != ErrorState && update(m, function) != OK) return Error;
-    for (i = 0; i < nvr; i++)
-        values[i] = vr[i] == TIME_VR ? m->s.time : *variable_value(&m->s.v, vr[i]);
-    return OK;
+    return get_values(m, function, TYPE_REAL, vr, nvr, values, n_values);
 }
 
 /* Which variables may be set in the instance's state (FMI 2.0 section 2.2.7, FMI 3.0 2.3). */
@@ -326,6 +394,11 @@ static Status check_settable(const Instance *m, const char *function, unsigned v
     const VariableInfo *info = &model_variables[vr];
     const char *fmi = fmi_version.prefix;
     int before_init = m->s.state & fmi_version.before_initialization;
+    if (info->kind == KIND_INPUT && info->discrete && m->type == MODEL_EXCHANGE &&
+        !before_init && !(m->s.state & fmi_version.event_mode))
+        return error(m, "%s: '%s' is a discrete input: Model Exchange sets it in Event Mode "
+                        "only (%sEnterEventMode first)",
+                     function, info->name, fmi);
     if (info->kind == KIND_INPUT) return OK;
     if ((info->kind == KIND_PARAMETER || info->kind == KIND_STATE) && before_init) return OK;
     if (info->kind == KIND_PARAMETER)
@@ -339,21 +412,43 @@ static Status check_settable(const Instance *m, const char *function, unsigned v
                  function, variable_kind_name(info->kind), info->name, vr);
 }
 
+Status set_values(Instance *m, const char *function, VariableType type, const unsigned vr[],
+                  size_t nvr, const void *values, size_t n_values)
+{
+    size_t i, k, j = 0;
+    if (check_references(m, function, type, vr, nvr, values, n_values, 0) != OK) return Error;
+    for (i = 0; i < nvr; i++) {
+        if (check_settable(m, function, vr[i]) != OK) return Error;
+        for (k = 0; k < values_of(vr[i]); k++, j++) {
+            double x = load(type, values, j);
+            if (!isfinite(x))
+                return error(m, "%s: value of %s '%s' is %s", function,
+                             variable_kind_name(model_variables[vr[i]].kind),
+                             model_variables[vr[i] + k].name, isnan(x) ? "NaN" : "infinite");
+        }
+    }
+    for (i = 0, j = 0; i < nvr; i++) {
+        for (k = 0; k < values_of(vr[i]); k++)
+            *variable_value(&m->s.v, vr[i] + (unsigned)k) = load(type, values, j++);
+    }
+    if (nvr > 0) m->s.dirty = 1;
+    return OK;
+}
+
 Status set_reals(Instance *m, const char *function, const unsigned vr[], size_t nvr,
                  const double values[], size_t n_values)
 {
-    size_t i;
-    if (check_references(m, function, vr, nvr, values, n_values, 0) != OK) return Error;
-    for (i = 0; i < nvr; i++) {
-        if (check_settable(m, function, vr[i]) != OK) return Error;
-        if (!isfinite(values[i]))
-            return error(m, "%s: value of %s '%s' is %s", function,
-                         variable_kind_name(model_variables[vr[i]].kind),
-                         model_variables[vr[i]].name, isnan(values[i]) ? "NaN" : "infinite");
-    }
-    for (i = 0; i < nvr; i++) *variable_value(&m->s.v, vr[i]) = values[i];
-    if (nvr > 0) m->s.dirty = 1;
-    return OK;
+    return set_values(m, function, TYPE_REAL, vr, nvr, values, n_values);
+}
+
+int termination_requested(const Instance *m)
+{
+#ifdef TERMINATE_WHEN_VR
+    return *variable_value((Variables *)&m->s.v, TERMINATE_WHEN_VR) > 0.0;
+#else
+    (void)m;
+    return 0;
+#endif
 }
 
 /* ---------------------------------------------------------------- FMU states -- */
@@ -451,6 +546,16 @@ Status deserialize_state(Instance *m, const char *function, const void *bytes, s
 
 /* ---------------------------------------------------- directional derivatives -- */
 
+/* The slots of value references `vr` (each a whole variable: its elements), in `slots`
+   (n_values of them, as check_references counted). */
+static void expand(const unsigned vr[], size_t nvr, unsigned slots[])
+{
+    size_t i, k, j = 0;
+    for (i = 0; i < nvr; i++) {
+        for (k = 0; k < values_of(vr[i]); k++) slots[j++] = vr[i] + (unsigned)k;
+    }
+}
+
 Status directional_derivative(const Instance *m, const char *function, const unsigned unknown[],
                               size_t n_unknown, double sensitivity[], size_t n_sensitivity,
                               const unsigned known[], size_t n_known, const double seed[],
@@ -458,26 +563,37 @@ Status directional_derivative(const Instance *m, const char *function, const uns
 {
     size_t i;
     int bad;
-    if (check_references(m, function, unknown, n_unknown, sensitivity, n_sensitivity, 0) !=
-            OK ||
-        check_references(m, function, known, n_known, seed, n_seed, 0) != OK)
+    unsigned *slots;
+    Status status = OK;
+    if (check_references(m, function, TYPE_REAL, unknown, n_unknown, sensitivity,
+                         n_sensitivity, 0) != OK ||
+        check_references(m, function, TYPE_REAL, known, n_known, seed, n_seed, 0) != OK)
         return Error;
-    for (i = 0; i < n_known; i++) {
-        VariableKind kind = model_variables[known[i]].kind;
+    /* the slots of the unknowns, then of the knowns */
+    slots = (unsigned *)fmi_version.allocate(m, (n_sensitivity + n_seed + 1) * sizeof(unsigned));
+    if (slots == NULL) return error(m, "%s: out of memory", function);
+    expand(unknown, n_unknown, slots);
+    expand(known, n_known, slots + n_sensitivity);
+    for (i = 0; i < n_seed && status == OK; i++) {
+        VariableKind kind = model_variables[slots[n_sensitivity + i]].kind;
         if (variable_is_computed(kind))
-            return error(m, "%s: known '%s' is a %s, not a state, input or parameter", function,
-                         model_variables[known[i]].name, variable_kind_name(kind));
-        if (!isfinite(seed[i]))
-            return error(m, "%s: %s[%lu] is not finite", function, fmi_version.seed_argument,
-                         (unsigned long)i);
+            status = error(m, "%s: known '%s' is a %s, not a state, input or parameter",
+                           function, model_variables[slots[n_sensitivity + i]].name,
+                           variable_kind_name(kind));
+        else if (!isfinite(seed[i]))
+            status = error(m, "%s: %s[%lu] is not finite", function, fmi_version.seed_argument,
+                           (unsigned long)i);
     }
-    bad = central_difference(&m->s.v, m->s.time, known, n_known, seed, unknown, n_unknown,
-                             sensitivity);
-    if (bad >= 0)
-        return error(m, "%s: %s '%s' is not finite near the point (t = %.17g)", function,
-                     variable_kind_name(model_variables[bad].kind), model_variables[bad].name,
-                     m->s.time);
-    return OK;
+    if (status == OK) {
+        bad = central_difference(&m->s.v, m->s.time, slots + n_sensitivity, n_seed, seed, slots,
+                                 n_sensitivity, sensitivity);
+        if (bad >= 0)
+            status = error(m, "%s: %s '%s' is not finite near the point (t = %.17g)", function,
+                           variable_kind_name(model_variables[bad].kind),
+                           model_variables[bad].name, m->s.time);
+    }
+    fmi_version.release(m, slots);
+    return status;
 }
 
 /* ------------------------------------------------------------- Model Exchange -- */

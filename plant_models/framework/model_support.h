@@ -98,6 +98,7 @@ typedef struct {
     int log_on[N_LOG_CATEGORIES];
     Snapshot s;
     double last_successful_time; /* where the last doStep ended */
+    int terminated;              /* the FMU asked to end the simulation (termination_requested) */
 } Instance;
 
 /* What differs between the versions, as far as the FMI logic is concerned; each framework
@@ -109,6 +110,9 @@ typedef struct {
     const char *n_indicators_argument; /* "ni", */
     const char *seed_argument;         /* "dvKnown" */
     int has_time_variable;             /* `time` is a variable, value reference TIME_VR */
+    int has_arrays;                    /* a value reference is a whole array variable */
+    size_t boolean_size;               /* sizeof the version's Boolean */
+    int event_mode;                    /* the state bit of Event Mode */
     unsigned serial_magic;             /* the first bytes of a serialized FMU state */
     int before_initialization;         /* the states in which parameters and states are set */
     const char *state_names[N_MACHINE_STATES]; /* the name of each state bit, lowest first */
@@ -162,12 +166,29 @@ Status update(Instance *m, const char *function);
 
 /* ------------------------------------------------------- getting and setting -- */
 
-/* Float64 values by value reference: one value each (FMI 3.0's nValues must be nvr; FMI 2.0
-   passes nvr). get_reals also reads `time` where the version has it. */
+/* Values of `type` by value reference: a scalar's one value, an array's elements (FMI 3.0,
+   where nValues must be their total; FMI 2.0 passes nvr). `values` holds doubles (Real),
+   32-bit ints (Integer) or the version's Booleans (fmi_version.boolean_size). get_values also
+   reads `time` where the version has it. */
+Status get_values(Instance *m, const char *function, VariableType type, const unsigned vr[],
+                  size_t nvr, void *values, size_t n_values);
+Status set_values(Instance *m, const char *function, VariableType type, const unsigned vr[],
+                  size_t nvr, const void *values, size_t n_values);
+/* The get and set of the Reals (Float64). */
 Status get_reals(Instance *m, const char *function, const unsigned vr[], size_t nvr,
                  double values[], size_t n_values);
 Status set_reals(Instance *m, const char *function, const unsigned vr[], size_t nvr,
                  const double values[], size_t n_values);
+
+/* "Real" (FMI 3.0: "Float64"), "Integer" ("Int32") or "Boolean". */
+const char *variable_type_name(VariableType type);
+
+/* "an" before a word that begins with a vowel (Integer, Int32), else "a". */
+const char *article(const char *word);
+
+/* Whether the model asks to end the simulation now: its `terminate_when` output is > 0 (the
+   values are up to date: after update()). */
+int termination_requested(const Instance *m);
 
 /* ---------------------------------------------------------------- FMU states -- */
 

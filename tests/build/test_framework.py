@@ -72,9 +72,10 @@ def test_do_step_before_initialization_is_an_error(fmus, fmi_version):
 
 
 #: An integer read of a Real variable: what the FMU says, by FMI version.
-INTEGER_READ = {"2.0": ("getInteger", "only Real variables", "only Real variables"),
-                "3.0": ("getInt32", "only Float64 variables",
-                        "'M' (value reference 0) is a Float64, not a Int32")}
+INTEGER_READ = {"2.0": ("getInteger", "unknown value reference 999",
+                        "'M' (value reference 0) is a Real, not an Integer"),
+                "3.0": ("getInt32", "unknown value reference 999",
+                        "'M' (value reference 0) is a Float64, not an Int32")}
 
 
 def test_unknown_value_reference_is_an_error(fmus, fmi_version):

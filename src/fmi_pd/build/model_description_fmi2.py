@@ -1,4 +1,9 @@
-"""Write an FMI 2.0 ``modelDescription.xml`` (ME + CS) from a model declaration, with lxml."""
+"""Write an FMI 2.0 ``modelDescription.xml`` (ME + CS) from a model declaration, with lxml.
+
+FMI 2.0 has no arrays: an array state ``x`` of size n is the scalar variables ``x[1]`` ..
+``x[n]`` (the structured naming convention), with derivatives ``der(x[1])`` ..; each scalar's
+value reference is its slot.
+"""
 
 from __future__ import annotations
 
@@ -19,23 +24,26 @@ _CAPABILITIES = {
 }
 
 
-def _real(var: Variable) -> dict[str, str]:
+def _real(var: Variable, element: int) -> dict[str, str]:
     attributes = {}
     if var.unit:
         attributes["unit"] = var.unit
-    for key in ("min", "max", "start"):
+    for key in ("min", "max"):
         value = getattr(var, key)
         if value is not None:
             attributes[key] = repr(value)
+    if var.starts is not None:
+        attributes["start"] = repr(var.starts[element])
     return attributes
 
 
-def _scalar_variable(var: Variable) -> dict[str, str]:
-    attributes = {"name": var.name, "valueReference": str(var.value_reference)}
+def _scalar_variable(var: Variable, element: int) -> dict[str, str]:
+    attributes = {"name": var.element_names[element],
+                  "valueReference": str(var.value_reference + element)}
     if var.description:
         attributes["description"] = var.description
     attributes["causality"] = var.causality
-    attributes["variability"] = "fixed" if var.kind == "parameter" else "continuous"
+    attributes["variability"] = var.variability
     if var.kind in ("parameter", "state"):
         attributes["initial"] = "exact"
     elif var.kind in ("derivative", "output"):
@@ -95,36 +103,44 @@ def model_description_xml(decl: ModelDeclaration, guid: str) -> bytes:
     add_common_sections(root, decl, sorted({v.unit for v in decl.variables if v.unit}))
 
     model_variables = etree.SubElement(root, "ModelVariables")
-    index = {}  # FMI index (1-based position in ModelVariables) by name
-    for position, var in enumerate(decl.variables, start=1):
-        index[var.name] = position
-        model_variables.append(etree.Comment(f" index {position} "))
-        element = etree.SubElement(model_variables, "ScalarVariable", **_scalar_variable(var))
-        real = etree.SubElement(element, "Real", **_real(var))
-        if var.derivative_of:
-            real.set("derivative", str(index[var.derivative_of]))
+    index: dict[str, list[int]] = {}  # FMI indices (1-based, in ModelVariables) by variable
+    for var in decl.variables:
+        index[var.name] = []
+        for element in range(var.size):
+            position = sum(len(i) for i in index.values()) + 1
+            index[var.name].append(position)
+            model_variables.append(etree.Comment(f" index {position} "))
+            scalar = etree.SubElement(model_variables, "ScalarVariable",
+                                      **_scalar_variable(var, element))
+            typed = etree.SubElement(scalar, var.type,
+                                     **(_real(var, element) if var.type == "Real" else {}))
+            if var.derivative_of:
+                typed.set("derivative", str(index[var.derivative_of][element]))
 
-    parameters = [index[v.name] for v in decl.of_kind("parameter") if v.name != SOLVER_STEP]
+    parameters = [i for v in decl.of_kind("parameter") if v.name != SOLVER_STEP
+                  for i in index[v.name]]
 
-    def unknown(parent: etree._Element, var: Variable, extra: list[int]) -> None:
-        deps = sorted({index[d] for d in var.depends} | set(extra))
-        etree.SubElement(parent, "Unknown", index=str(index[var.name]),
-                         dependencies=" ".join(map(str, deps)))
+    def unknowns(parent: etree._Element, var: Variable, extra: list[int]) -> None:
+        deps = {i for d in var.depends if d != var.name for i in index[d]} | set(extra)
+        for position in index[var.name]:  # a state (as an output) depends on itself only
+            own = {position} if var.name in var.depends else set()
+            etree.SubElement(parent, "Unknown", index=str(position),
+                             dependencies=" ".join(map(str, sorted(deps | own))))
 
     structure = etree.SubElement(root, "ModelStructure")
     outputs = [v for v in decl.variables if v.causality == "output"]
     if outputs:
         parent = etree.SubElement(structure, "Outputs")
         for var in outputs:
-            unknown(parent, var, [])
+            unknowns(parent, var, [])
     if decl.derivatives:
         parent = etree.SubElement(structure, "Derivatives")
         for var in decl.derivatives:
-            unknown(parent, var, [])
+            unknowns(parent, var, [])
     initial = [v for v in decl.variables if v.kind in ("derivative", "output")]
     if initial:
         parent = etree.SubElement(structure, "InitialUnknowns")
         for var in initial:
-            unknown(parent, var, parameters)
+            unknowns(parent, var, parameters)
 
     return etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")

@@ -1,9 +1,11 @@
 """Write an FMI 3.0 ``modelDescription.xml`` (ME + CS) and ``buildDescription.xml``, with lxml.
 
-The FMI 3.0 build uses the value references of the FMI 2.0 build (0, 1, ... in declaration
-order, every variable a Float64). FMI 3.0 requires the independent variable to be declared:
-``time`` gets the first value reference the model does not use, ``len(decl.variables)``
-(the C side's ``N_VARIABLES``). The ModelStructure refers to variables by value reference.
+The FMI 3.0 build uses the value references of the FMI 2.0 build (the slots, 0, 1, ... in
+declaration order): a Real is a Float64, an Integer an Int32, a Boolean a Boolean, and an
+array state one Float64 array variable (``<Dimension start="n"/>``) whose value reference is
+its first slot. FMI 3.0 requires the independent variable to be declared: ``time`` gets the
+first value reference the model does not use, ``decl.n_slots`` (the C side's
+``N_VARIABLES``). The ModelStructure refers to variables by value reference.
 """
 
 from __future__ import annotations
@@ -33,27 +35,33 @@ _CAPABILITIES = {
 }
 
 
+#: The FMI 3.0 element of each declared type.
+_ELEMENTS = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+
+
 def time_value_reference(decl: ModelDeclaration) -> int:
     """The value reference of ``time``: one past the model's own (``N_VARIABLES``)."""
-    return len(decl.variables)
+    return decl.n_slots
 
 
-def _float64(var: Variable) -> dict[str, str]:
+def _attributes(var: Variable) -> dict[str, str]:
     attributes = {"name": var.name, "valueReference": str(var.value_reference)}
     if var.description:
         attributes["description"] = var.description
     attributes["causality"] = var.causality
-    attributes["variability"] = "fixed" if var.kind == "parameter" else "continuous"
+    attributes["variability"] = var.variability
     if var.kind in ("parameter", "state"):
         attributes["initial"] = "exact"
     elif var.kind in ("derivative", "output"):
         attributes["initial"] = "calculated"
     if var.unit:
         attributes["unit"] = var.unit
-    for key in ("min", "max", "start"):
+    for key in ("min", "max"):
         value = getattr(var, key)
         if value is not None:
             attributes[key] = repr(value)
+    if var.starts is not None:  # an array's start: its elements' values, space-separated
+        attributes["start"] = " ".join(map(repr, var.starts))
     return attributes
 
 
@@ -98,9 +106,11 @@ def model_description3_xml(decl: ModelDeclaration, token: str) -> bytes:
                      variability="continuous", unit="s")
     vr = {v.name: v.value_reference for v in decl.variables}
     for var in decl.variables:
-        element = etree.SubElement(model_variables, "Float64", **_float64(var))
+        element = etree.SubElement(model_variables, _ELEMENTS[var.type], **_attributes(var))
         if var.derivative_of:
             element.set("derivative", str(vr[var.derivative_of]))
+        if var.size > 1:
+            etree.SubElement(element, "Dimension", start=str(var.size))
 
     parameters = [vr[v.name] for v in decl.of_kind("parameter") if v.name != SOLVER_STEP]
 

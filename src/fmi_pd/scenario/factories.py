@@ -225,9 +225,11 @@ def build_loop(scenario: Scenario, gain: GainForm | None = None) -> Loop:
     check_mapping(plant, md)
     # the plant's outputs: its Real output scalars, the variables the mapping reads and those
     # it records (of any type), an alias of another once; its other variables are ignored
-    outputs = distinct(md, [*plant.y, *plant.dy, *plant.jacobian, *plant.gravity, *plant.record,
-                            *(e.name for e in elements(md).values()
-                              if e.causality == "output" and e.is_real)])
+    named = [*plant.y, *plant.dy, *plant.jacobian, *plant.gravity, *plant.record]
+    reals = [e.name for e in elements(md).values() if e.causality == "output" and e.is_real]
+    kept = set(distinct(md, named + reals))  # a name the mapping uses wins over its aliases
+    outputs = [n for n in reals if n in kept] + \
+        [n for n in dict.fromkeys(named) if n in kept and n not in reals]
     start = {**plant.parameters, **scenario.plant_start}
     loop.add("plant", FMUBlock(fmu, scenario.plant_kind, start=start, outputs=outputs,
                                feedthrough=plant.feedthrough))
