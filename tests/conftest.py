@@ -4,7 +4,9 @@
 * ``fmu3_dir``: the plants of :data:`helpers.versions.FMI3_MODELS` as FMI 3.0 FMUs;
 * ``plant_fmus_by_version``: FMI version (``"2.0"``, ``"3.0"``) -> model -> FMU;
 * ``fmi_version``: a test that takes it runs once per FMI version (ids ``fmi2``, ``fmi3``);
-  ``fmus`` is then that version's model -> FMU.
+  ``fmus`` is then that version's model -> FMU;
+* ``cart_fmus``: FMI version -> the test plant ``Cart`` (:mod:`helpers.feature_fmus`);
+  ``cart`` is that of the version under test.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from fmi_pd.build import build_fmu, builtin_models
+from helpers.feature_fmus import CART
 from helpers.versions import FMI3_MODELS, FMI_VERSIONS
 
 
@@ -67,3 +70,19 @@ def fmus(plant_fmus_by_version: dict[str, dict[str, Path]], fmi_version: str
          ) -> dict[str, Path]:
     """Model identifier -> FMU of the FMI version under test."""
     return plant_fmus_by_version[fmi_version]
+
+
+@pytest.fixture(scope="session")
+def cart_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """FMI version -> the Cart test plant (array state, discrete input, Integer and Boolean
+    outputs, an output that ends the simulation), built for that version."""
+    _need_compiler()
+    out = tmp_path_factory.mktemp("cart")
+    return {version: build_fmu(CART, out / version, fmi_version=version)
+            for version in ("2.0", "3.0")}
+
+
+@pytest.fixture()
+def cart(cart_fmus: dict[str, Path], fmi_version: str) -> Path:
+    """The Cart test plant of the FMI version under test."""
+    return cart_fmus[fmi_version]

@@ -465,3 +465,91 @@ def test_a_float64_read_as_int32_is_an_error(fmus3):
         values = (fmi3Int32 * 1)()
         vr = (fmi3ValueReference * 1)(o.vr["u"])
         assert _fails(o.fmu.fmi3GetInt32, o.fmu.component, vr, 1, values, 1) == fmi3Error
+
+
+# ----------------- the declaration's other features: the Cart test plant, both versions --
+
+def test_cart_passes_fmpy_validation(cart):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(cart)) == []
+
+
+def test_model_exchange_refuses_a_discrete_input_outside_event_mode(cart, fmi_version):
+    """What FMI requires (and what a master that sets it in continuous-time mode meets)."""
+    with open_fmu(cart, kind="ME") as o:  # in continuous-time mode
+        assert _fails(o.set_real, [o.vr["gear"]], [2.0]) == o.error
+        assert ("'gear' is a discrete input: Model Exchange sets it in Event Mode only"
+                in o.last_message)
+        o.set_real([o.vr["u"]], [1.0])  # a continuous input is fine
+        o.fmu.enterEventMode()
+        o.set_real([o.vr["gear"]], [2.0])
+        if fmi_version == "3.0":
+            o.fmu.updateDiscreteStates()
+        else:
+            o.fmu.newDiscreteStates()
+        o.fmu.enterContinuousTimeMode()
+        o.fmu.setContinuousStates((ctypes.c_double * 2)(0.0, 0.0), 2)
+        derivatives = (ctypes.c_double * 2)()
+        o.fmu.getDerivatives(derivatives, 2) if fmi_version == "2.0" else \
+            o.fmu.getContinuousStateDerivatives(derivatives, 2)
+        assert list(derivatives) == [0.0, 2.0 * 1.0 / 2.0]  # gear u / m
+    with open_fmu(cart) as o:  # Co-Simulation: any time
+        o.set_real([o.vr["gear"]], [2.0])
+
+
+def test_integer_and_boolean_outputs_and_their_types(cart, fmi_version):
+    with open_fmu(cart) as o:
+        o.set_real([o.vr["gear"]], [-2.6])
+        if fmi_version == "2.0":
+            assert o.fmu.getInteger([o.vr["gear_number"]]) == [-3]
+            assert o.fmu.getBoolean([o.vr["reversing"]]) == [True]
+        else:
+            assert o.fmu.getInt32([o.vr["gear_number"]]) == [-3]
+            assert o.fmu.getBoolean([o.vr["reversing"]]) == [True]
+        assert _fails(o.get_real, [o.vr["gear_number"]]) == o.error
+        kind = "an Integer" if fmi_version == "2.0" else "an Int32"
+        assert f"'gear_number' (value reference 10) is {kind}, not" in o.last_message
+
+
+def test_an_array_is_one_value_reference_in_fmi3_and_its_elements_in_fmi2(cart, fmi_version):
+    with open_fmu(cart, start={"x[1]" if fmi_version == "2.0" else "m": 2.0}) as o:
+        if fmi_version == "3.0":
+            x = o.vr["x"]
+            assert o.fmu.getFloat64([x], 2) == [0.0, 0.0]
+            assert _fails(o.fmu.getFloat64, [x]) == fmi3Error  # nValues must count both
+            assert "(with 2 values)" in o.last_message
+            assert _fails(o.fmu.getFloat64, [x + 1]) == fmi3Error  # not a value reference
+            d = o.fmu.getDirectionalDerivative([o.vr["der(x)"]], [x], [0.0, 1.0], 2)
+            assert d == pytest.approx([1.0, -0.5 / 2.0], abs=1e-8)  # d der(x) / d x[2]
+        else:
+            assert o.get_real([o.vr["x[1]"], o.vr["x[2]"]]) == [2.0, 0.0]
+
+
+def test_the_fmu_asks_to_end_when_its_output_is_positive(cart, fmi_version):
+    """FMI 2.0 Co-Simulation: fmi2Discard and fmi2Terminated; FMI 3.0: terminateSimulation."""
+    with open_fmu(cart, start={"stop_position": 0.0, "u": 1.0}) as o:
+        if fmi_version == "2.0":
+            from fmpy.fmi2 import fmi2Discard, fmi2LastSuccessfulTime, fmi2Terminated
+
+            status = o.c_function("DoStep")(o.fmu.component, 0.0, 0.1, 1)  # fmpy raises
+            assert status == fmi2Discard and o.fmu.getBooleanStatus(fmi2Terminated)
+            assert o.fmu.getRealStatus(fmi2LastSuccessfulTime) == pytest.approx(0.1)
+            assert o.get_real([o.vr["beyond"]])[0] > 0
+        else:
+            _, terminate, _, last = o.fmu.doStep(0.0, 0.1)
+            assert terminate and last == pytest.approx(0.1)
+
+
+def test_a_discrete_output_may_not_depend_on_a_state(tmp_path):
+    from fmi_pd.build import load_declaration
+    from fmi_pd.errors import InputError
+    from helpers.feature_fmus import CART
+
+    model = tmp_path / "Cart"
+    shutil.copytree(CART, model)
+    toml = model / "model.toml"
+    toml.write_text(toml.read_text().replace('depends = ["gear"]', 'depends = ["x"]', 1))
+    with pytest.raises(InputError, match="Integer output 'gear_number' depends on 'x': it is "
+                                         "discrete, so it may depend only on discrete inputs"):
+        load_declaration(model)

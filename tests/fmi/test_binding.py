@@ -192,3 +192,83 @@ def test_directional_derivative_of_the_bjt_residuals(plant_fmus):
         bjt.set_real({"v2": 5.0 - h})
         minus = bjt.get_real(["c1", "c2"])
         np.testing.assert_allclose(list(column), (plus - minus) / (2 * h), rtol=1e-6)
+
+
+# ------------------------------------------------ types, arrays and the end of a run --
+
+def test_numeric_values_read_integers_and_booleans_as_numbers(cart, fmi_version):
+    """Cart's gear_number = round(gear) (Integer / Int32), reversing = gear < 0 (Boolean)."""
+    from fmi_pd.fmi import NumericValues
+
+    with BINARIES[fmi_version](cart) as binary:
+        instance = _initialized(binary)  # Co-Simulation: a discrete input is set any time
+        gear = instance.real_values(["gear"])
+        gear.array[:] = [-2.4]
+        gear.set()
+        values = instance.numeric_values(["reversing", "x[2]", "gear_number"])
+        assert isinstance(values, NumericValues)
+        values.get()
+        assert values.array.tolist() == [1.0, 0.0, -2.0]
+        reals = instance.numeric_values(["x[1]", "x[2]"])  # only Reals: the direct buffer
+        assert not isinstance(reals, NumericValues)
+
+
+def test_array_elements_are_read_and_written_through_the_array(cart_fmus):
+    """FMI 3.0: x[2] alone is read and set through x whole; x[1] keeps its value."""
+    with FMU3Binary(cart_fmus["3.0"]) as binary:
+        instance = binary.instantiate("ME", "cart")
+        instance.set_real({"x[2]": 0.75})  # before initialization: x[1] keeps its start
+        instance.setup_experiment(0.0)
+        instance.enter_initialization_mode()
+        instance.exit_initialization_mode()
+        x = instance.real_values(["x[2]", "x[1]"])
+        assert not x.direct and x.vr[0] == binary.variables["x"].valueReference
+        x.get()
+        assert x.array.tolist() == [0.75, 0.0]
+        assert instance.get_continuous_states().tolist() == [0.0, 0.75]
+        with pytest.raises(InputError, match="'x' is an array of 2 elements"):
+            instance.real_values(["x"])
+
+
+def test_an_fmu_that_asks_to_end_raises_terminate_requested(cart, fmi_version):
+    """fmi2Discard + fmi2Terminated (FMI 2.0), terminateSimulation (FMI 3.0): the step that
+    passed stop_position is complete; its end is the last successful time."""
+    from fmi_pd.fmi import TerminateRequested
+
+    with BINARIES[fmi_version](cart) as binary:
+        instance = binary.instantiate("CS", "cart")
+        instance.set_real({"u": 4.0, "stop_position": 0.05})
+        instance.setup_experiment(0.0)
+        instance.enter_initialization_mode()
+        instance.exit_initialization_mode()
+        x = instance.real_values(["x[1]"])
+        n = 0
+        with pytest.raises(TerminateRequested) as ended:
+            while n < 1000:
+                instance.do_step(n * 0.01, 0.01)
+                n += 1
+        x.get()
+        # m x'' = 4 - c x' from rest: x passes 0.05 within the step that ends at the end time
+        assert ended.value.time == pytest.approx((n + 1) * 0.01, abs=1e-12)
+        assert x.array[0] > 0.05 and n > 0
+        assert "asked to terminate the simulation" in str(ended.value)
+        instance.terminate()
+
+
+def test_a_pythonfmu_fmu_that_ends_before_its_step_says_where(tmp_path):
+    """pythonfmu's do_step returning False: fmi2Discard, fmi2Terminated true, and the step's
+    start as the last successful time (the step was not done)."""
+    from fmi_pd.fmi import TerminateRequested
+    from helpers.feature_fmus import build_pythonfmu
+
+    fmu = build_pythonfmu("mixed_types.py", tmp_path)
+    with FMU2Binary(fmu) as binary:
+        instance = binary.instantiate("CS", "mixed")
+        instance.set_real({"stop_at": 0.05})
+        instance.setup_experiment(0.0)
+        instance.enter_initialization_mode()
+        instance.exit_initialization_mode()
+        with pytest.raises(TerminateRequested) as ended:
+            for n in range(10):
+                instance.do_step(n * 0.01, 0.01)
+        assert n == 4 and ended.value.time == pytest.approx(0.04, abs=1e-12)

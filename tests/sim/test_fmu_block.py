@@ -179,3 +179,95 @@ def test_fmu_block_reads_fmi3_ports(plant_fmus_by_version):
     assert block.state_names == ("y", "dy") and block.feedthrough_inputs() == frozenset()
     assert isinstance(block.binary, FMU3Binary)
     block.close()
+
+
+# ------------------------- the Cart test plant: arrays, types, discrete inputs, its end --
+
+def _cart(t, gear_time, m=2.0, c=0.5, u=1.0):
+    """The cart from rest under force u, gear 1 then 2 from gear_time: m v' = gear u - c v."""
+    a = c / m
+    def free(t, v0, gear):  # x(t) - x(0), v(t) from v0
+        w = gear * u / c
+        return w * t + (v0 - w) * (1 - np.exp(-a * t)) / a, w + (v0 - w) * np.exp(-a * t)
+    x1, v1 = free(np.minimum(t, gear_time), 0.0, 1.0)
+    x2, v2 = free(np.maximum(t - gear_time, 0.0), v1, 2.0)
+    return np.where(t <= gear_time, x1, x1 + x2), np.where(t <= gear_time, v1, v2)
+
+
+def _cart_loop(fmu, kind, **start):
+    loop = Loop(step=0.01)
+    loop.add("cart", FMUBlock(fmu, kind, start=start,
+                              outputs=["x[1]", "x[2]", "gear_number", "reversing", "beyond"]))
+    loop.add("u", Constant(1.0, ["u"]))
+    loop.add("gear", Expression(lambda t: 2.0 if t >= 0.5 - 1e-9 else 1.0, ["g"]))
+    loop.connect(["u.u", "gear.g"], ["cart.u", "cart.gear"])
+    return loop
+
+
+@pytest.mark.parametrize("kind", ["CS", "ME"])
+def test_an_array_state_and_a_discrete_input_against_the_exact_solution(cart, kind):
+    """The elements x[1], x[2] are ports and columns; the discrete input gear changes at
+    t = 0.5 (ME: in event mode, which the FMU requires); Integer and Boolean outputs are
+    recorded as numbers."""
+    loop = _cart_loop(cart, kind)
+    assert loop.blocks["cart"].state_names == ("x[1]", "x[2]")
+    assert loop.blocks["cart"].discrete_inputs == {"gear"}
+    result = loop.run(2.0)
+    x, v = _cart(result["time"], 0.5)
+    assert np.abs(result["cart.x[1]"] - x).max() < 1e-9
+    assert np.abs(result["cart.x[2]"] - v).max() < 1e-9
+    gear = result["cart.gear_number"]
+    assert set(gear[result["time"] < 0.5]) == {1.0} and set(gear[result["time"] > 0.5]) == {2.0}
+    assert set(result["cart.reversing"]) == {0.0} and loop.ended is None
+
+
+@pytest.mark.parametrize("kind", ["CS", "ME"])
+def test_an_fmu_that_ends_the_simulation_ends_the_run_with_its_last_row(cart, kind):
+    """stop_position = 0.2: the FMU asks to end when x[1] passes it (CS: at the end of that
+    step; ME: at completedIntegratorStep); the run's rows are those of a full run up to that
+    grid point, the first at which x[1] > 0.2."""
+    full = _cart_loop(cart, kind).run(2.0)
+    loop = _cart_loop(cart, kind, stop_position=0.2)
+    ended = loop.run(2.0)
+    first = int(np.argmax(full["cart.x[1]"] > 0.2))
+    assert 0 < first < len(full) - 1 and len(ended) == first + 1
+    for column in ("time", "cart.x[1]", "cart.x[2]", "cart.gear_number"):
+        assert ended[column].tobytes() == full[column][: first + 1].tobytes()
+    assert ended["cart.beyond"][-1] > 0 > ended["cart.beyond"][-2]
+    assert loop.ended.block == "cart" and loop.ended.time == pytest.approx(full["time"][first])
+    assert str(loop.ended).startswith(f"the FMU ended the simulation at t = "
+                                      f"{full['time'][first]:.6g}")
+
+
+def test_an_fmu_that_ends_before_its_step_is_done_keeps_the_rows_before(tmp_path):
+    """pythonfmu: do_step returns False for the step passing stop_at = 0.25 (fmi2Discard,
+    fmi2Terminated, last successful time 0.24): the run ends at t = 0.24, the row of
+    t = 0.24 is its last."""
+    from helpers.feature_fmus import build_pythonfmu
+
+    fmu = build_pythonfmu("mixed_types.py", tmp_path)
+    loop = Loop(step=0.01)
+    loop.add("plant", FMUBlock(fmu, "CS", start={"stop_at": 0.25}))
+    result = loop.run(1.0)
+    assert result["time"][-1] == pytest.approx(0.24) and len(result) == 25
+    assert loop.ended.time == pytest.approx(0.24)
+
+
+def test_outputs_of_any_type_string_skipped_with_a_note(tmp_path):
+    """An Integer and a Boolean output are recorded as numbers, a String one is noted and
+    skipped; the Integer input is no port (the master sets Reals only)."""
+    from helpers.feature_fmus import build_pythonfmu
+
+    fmu = build_pythonfmu("mixed_types.py", tmp_path)
+    block = FMUBlock(fmu, "CS", outputs=["x", "steps", "right", "direction"])
+    assert block.input_names == ("F",) and block.output_names == ("x", "steps", "right")
+    assert block.notes == (f"{fmu.name}: 'direction' is a String variable: not recorded "
+                           f"(a result holds numbers)",)
+    assert FMUBlock(fmu, "CS").output_names == ("x", "v")  # by default: the Real outputs
+    loop = Loop(step=0.01)
+    loop.add("plant", block)
+    loop.add("F", Constant(1.0, ["F"]))
+    loop.connect("F.F", "plant.F")
+    result = loop.run(0.5)
+    assert result["plant.steps"].tolist() == list(range(51))  # one per step, 0 at t = 0
+    assert set(result["plant.right"][1:]) == {1.0} and result["plant.right"][0] == 0.0
