@@ -80,3 +80,30 @@ def test_malformed_tables_name_the_field(table, message):
 def test_cli_map_prints_the_proposal(capsys):
     assert main(["map", "ScalarTV"]) == 0
     assert 'y = ["y"]' in capsys.readouterr().out
+
+
+# ------------------------------------------- FMUs with other types, arrays, no inputs --
+
+@pytest.mark.parametrize("change, message", [
+    ({"y": ["x"], "dy": ["x[2]"]}, "'x' is an array of 2 elements: name them, x[1] .. x[2]"),
+    ({"u": ["gear_number"]}, "'gear_number' is Int32, a Real (FMI 2.0) or Float64 (FMI 3.0) "
+                             "is needed"),
+    ({"record": ["colour"]}, "record: Cart has no variable 'colour'"),
+])
+def test_check_names_arrays_and_other_types(cart_fmus, change, message):
+    md = read_model_description(str(cart_fmus["3.0"]))
+    table = {"fmu": "Cart", "u": ["u"], "y": ["x[1]"], "dy": ["x[2]"], **change}
+    with pytest.raises(InputError, match=re.escape(message)):
+        check_mapping(mapping_from_table(table), md)
+
+
+def test_elements_and_records_of_other_types_are_a_valid_mapping(cart, fmi_version):
+    md = read_model_description(str(cart))
+    mapping = mapping_from_table({"fmu": "Cart", "u": ["u"], "y": ["x[1]"], "dy": ["x[2]"],
+                                  "record": ["gear_number", "reversing"]})
+    check_mapping(mapping, md)
+    assert mapping.record == ("gear_number", "reversing")
+    proposal = propose_mapping(md, "Cart.fmu")
+    table = tomllib.loads(proposal)["plant"]
+    assert table["u"] == ["u"]  # gear is discrete: not a control input of eq. 1
+    assert '# record = ["gear_number", "reversing"]' in proposal

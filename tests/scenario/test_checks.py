@@ -26,3 +26,18 @@ def test_settles_check_reports_the_settling_time(tmp_path):
     assert outcome.value == time[late] and outcome.kind == "settles"
     assert outcome.passed == (time[late] <= 2.0)
     assert f"for good from t = {time[late]:.4g}" in outcome.describe()
+
+
+def test_a_check_of_a_run_that_ended_early_says_so_on_its_line(tmp_path):
+    """The FMU's end (or an error) is on the check's own line, after its verdict."""
+    scenario = load_scenario(agv_scenario(tmp_path, bound=1.0))
+    run = run_scenario(scenario)
+    rows = run.result[: len(run.result) // 2]  # to t = 1.5
+    from fmi_pd.scenario.checks import evaluate_checks
+
+    (outcome,) = evaluate_checks(scenario, rows, False, {},
+                                 early="the FMU ended the simulation at t = 1")
+    line = outcome.describe()
+    assert "\n" not in line and line.startswith("PASS ")
+    assert line.endswith("; the run ended early: the FMU ended the simulation at t = 1")
+    assert outcome.value == np.abs(np.asarray(rows["pd.e"])[rows["time"] >= 1.0 - 1e-12]).max()
