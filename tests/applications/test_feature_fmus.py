@@ -60,10 +60,15 @@ samples = 32
 name = "tracking error"
 signal = "pd.e"
 bound = 0.05
+
+[[check]]
+name = "the cart stays near"  # plant.x: the norm of the elements x[1], x[2]
+signal = "plant.x"
+bound = 2.0
 """
 
 
-def test_an_array_state_plant_is_designed_and_simulated(cart, tmp_path):
+def test_an_array_state_plant_is_designed_and_simulated(cart, tmp_path, capsys):
     """F = 1/m from the probes of the elements x[1], x[2]: eq. 2 for G = g I needs
     2 g / m >= 2, so g >= max m = 4; the run tracks, its columns are the elements and the
     recorded Integer and Boolean outputs."""
@@ -75,6 +80,10 @@ def test_an_array_state_plant_is_designed_and_simulated(cart, tmp_path):
     assert {"plant.x[1]", "plant.x[2]", "plant.gear_number", "plant.reversing"} <= \
         set(result.dtype.names)
     assert len(result) == 4001 and set(result["plant.gear_number"]) == {1.0}
+    out = capsys.readouterr().out
+    norm = np.hypot(result["plant.x[1]"], result["plant.x[2]"])
+    i = int(np.argmax(norm))
+    assert f"PASS the cart stays near: max = {norm[i]:.4g} at t = {result['time'][i]:.4g}" in out
 
 
 def test_an_fmu_that_ends_its_run_ends_the_scenario_cleanly(cart, tmp_path, capsys):
@@ -86,6 +95,7 @@ def test_an_fmu_that_ends_its_run_ends_the_scenario_cleanly(cart, tmp_path, caps
     assert main(["simulate", str(path), "--out", str(tmp_path / "out")]) == 0
     out = capsys.readouterr().out
     (check,) = [line for line in out.splitlines() if "tracking error" in line]
+    assert "the cart stays near" in out
     result = read_csv(tmp_path / "out" / "cart.csv")
     end = result["time"][-1]
     assert result["plant.x[1]"][-1] > 0.3 > result["plant.x[1]"][-2]
