@@ -51,6 +51,7 @@ from fmi_pd.fmi.description import (
     Element,
     find_element,
     n_states,
+    no_scalar,
     read_archive,
     read_description,
     state_names,
@@ -314,7 +315,7 @@ class FMUBinaryBase:
         for name in names:
             element = find_element(self.model_description, name)
             if element is None:
-                raise InputError(f"{self.path.name}: no variable named {name!r}")
+                raise InputError(f"{self.path.name}: {no_scalar(self.model_description, name)}")
             found.append(element)
         return found
 
@@ -597,8 +598,8 @@ class ValuesBuffer:
     -----
     Scalar variables are read and written straight from :attr:`values`. Elements of FMI 3.0
     array variables go through the arrays' values (:attr:`full`, the variables whole): a get
-    reads the arrays and copies the elements out; a set copies them in (after reading the
-    arrays, when only some of their elements are given) and writes the arrays.
+    reads the arrays and copies the elements out; a set copies them in and writes the arrays
+    whole, their other elements with the values last read (their start values before).
 
     Attributes
     ----------
@@ -646,9 +647,10 @@ class ValuesBuffer:
             references = list(starts)
             self.n_full = total
             self.full = (c_double * max(total, 1))()
+            for e in elements:  # until read, the arrays hold their start values
+                self.full[starts[e.value_reference]:starts[e.value_reference] + e.size] = \
+                    _start_values(e.variable, e.size)
             self.positions = [starts[e.value_reference] + e.index for e in elements]
-            covered = set(self.positions)
-            self._partial = len(covered) < total  # a set must read the arrays first
         self.vr = (c_uint * max(len(references), 1))(*references)
         if buffer is None:
             self.values = (c_double * max(self.n, 1))()
@@ -683,8 +685,7 @@ class ValuesBuffer:
             values[i] = full[position]
 
     def _set_elements(self) -> None:
-        if self._partial:  # the elements not given keep their values
-            type(self).get(self)
+        # the elements not given keep the values last read (or their start values)
         full, values = self.full, self.values
         for i, position in enumerate(self.positions):
             full[position] = values[i]
@@ -692,6 +693,18 @@ class ValuesBuffer:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.instance.name!r}, {list(self.names)!r})"
+
+
+def _start_values(variable: Any, size: int) -> list[float]:
+    """The start values of the elements of an array variable (0 where it gives none)."""
+    text = str(variable.start or "").split()
+    try:
+        values = [float(v) for v in text]
+    except ValueError:
+        values = []
+    if len(values) == 1:
+        values *= size
+    return values if len(values) == size else [0.0] * size
 
 
 class NumericValues:

@@ -41,7 +41,7 @@ from fmi_pd.errors import InputError
 from fmi_pd.fmi.archive import FMUArchive, inspect_fmu
 
 __all__ = ["read_description", "read_archive", "REAL_TYPES", "NUMERIC_TYPES", "Element",
-           "is_real_scalar", "shape", "element_names", "elements", "find_element",
+           "is_real_scalar", "shape", "element_names", "elements", "find_element", "no_scalar",
            "state_names", "derivative_names", "n_states", "n_event_indicators", "aliases",
            "distinct", "interfaces", "provides_directional_derivatives"]
 
@@ -201,6 +201,18 @@ def find_element(md: ModelDescription, name: str) -> Element | None:
         if match:
             found = table.get(f"{match[1]}[{','.join(match[2].replace(' ', '').split(','))}]")
     return found
+
+
+def no_scalar(md: ModelDescription, name: str) -> str:
+    """Why `name` is not a scalar of the FMU (:func:`find_element` found none), in words:
+    ``has no variable 'x'``, or, for a whole array, ``'x' is an array of 2 elements: name
+    them, x[1] .. x[2]``."""
+    for variable in md.modelVariables:
+        if variable.name == name and shape(variable):
+            names = element_names(variable)
+            return (f"{name!r} is an array of {len(names)} elements: name them, "
+                    f"{names[0]} .. {names[-1]}")
+    return f"has no variable {name!r}"
 
 
 def _state_variable(unknown: Any) -> Any:

@@ -33,7 +33,7 @@ from typing import Mapping
 from fmpy.model_description import ModelDescription
 
 from fmi_pd.errors import InputError
-from fmi_pd.fmi import elements, find_element, interfaces
+from fmi_pd.fmi import elements, find_element, interfaces, no_scalar
 from fmi_pd.tables import Table
 
 __all__ = ["PlantMapping", "mapping_from_table", "check_mapping", "propose_mapping"]
@@ -116,10 +116,9 @@ def _scalar(md: ModelDescription, where: str, key: str, name: str):
     """The scalar `name` of `md` (a variable, or an element ``x[i]`` of an array)."""
     element = find_element(md, name)
     if element is None:
-        raise InputError(f"{where} {key}: {md.modelName} has no variable {name!r}")
-    if element.size > 1 and name == element.variable.name:
-        raise InputError(f"{where} {key}: {name!r} is an array of {element.size} elements; "
-                         f"name the elements: {name}[1] .. {name}[{element.size}]")
+        why = no_scalar(md, name)
+        raise InputError(f"{where} {key}: {md.modelName + ' ' if why.startswith('has') else ''}"
+                         f"{why}")
     return element
 
 
@@ -294,6 +293,13 @@ def propose_mapping(md: ModelDescription, fmu: str) -> str:
         lines.append(f"jacobian = {quoted(jacobian)}  # J = dy/dq, row-major")
     if gravity:
         lines.append(f"gravity = {quoted(gravity)}  # torques for gravity compensation")
+    others = [e for e in elements(md).values() if e.causality == "output" and not e.is_real]
+    recordable = [e.name for e in others if e.is_numeric]
+    if recordable:
+        lines.append(f"# record = {quoted(recordable)}  # its other outputs, as numbers")
+    if len(recordable) < len(others):
+        lines.append("# not recordable (not numbers): "
+                     + ", ".join(e.name for e in others if not e.is_numeric))
     lines.append("[plant.uncertain]  # name = [min, max]")
     for v in params:
         low, high = getattr(v, "min", None), getattr(v, "max", None)

@@ -44,6 +44,7 @@ from fmi_pd.fmi import (
     initialize,
     load_binary,
     n_event_indicators,
+    no_scalar,
     open_fmu,
     read_description,
     state_names,
@@ -132,10 +133,7 @@ class FMUBlock(Block):
         def element(name: str, what: str):
             found = find_element(md, name)
             if found is None:
-                raise InputError(f"{self.fmu.name}: {what}: no variable named {name!r}")
-            if found.size > 1 and name == found.variable.name:
-                raise InputError(f"{self.fmu.name}: {what}: {name!r} is an array of "
-                                 f"{found.size} elements; name them: {found.variable.name}[1], ...")
+                raise InputError(f"{self.fmu.name}: {what}: {no_scalar(md, name)}")
             return found
 
         def real(name: str, what: str) -> str:
