@@ -44,6 +44,8 @@ def test_an_array_state_is_its_elements_in_both_versions(cart, fmi_version):
         assert no_scalar(md, "x") == "has no variable 'x'"
     assert find_element(md, "gear_number").type in ("Integer", "Int32")
     assert find_element(md, "x[3]") is None
+    # a block's default outputs: the Real output scalars, an array's elements among them
+    assert FMUBlock(cart, "CS").output_names == ("x[1]", "x[2]", "beyond")
 
 
 def test_states_are_counted_by_a_structural_parameters_dimension(cart_fmus, tmp_path):
