@@ -85,8 +85,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     print(f"wrote {csv} ({len(run.result)} rows)")
     for figure in figures:
         print(f"wrote {figure}")
+    for note in run.notes:
+        print(f"note: {note}")
     for check in run.checks:
         print(check.describe())
+    if run.ended:
+        print(f"{run.ended}: the run ended there (its {len(run.result)} rows are in {csv})")
     if run.error:
         print(f"fmi-pd: {run.error} (the {len(run.result)} rows before it are in {csv})",
               file=sys.stderr)
@@ -137,10 +141,14 @@ def _cmd_check(args: argparse.Namespace) -> int:
     samples = f" + {args.samples} {args.sampler} samples (seed {args.seed})" if args.samples \
         else ""
     print(f"{scenario.name}: {len(box.runs)} points (vertices of the uncertain box{samples})")
+    for note in box.runs[0].notes if box.runs else ():
+        print(f"  note: {note}")
     for outcome, run in box.worst_cases():
         print(f"  {outcome.describe()}; worst case at {run.parameters or 'nominal'}")
     for line in box.soundness.lines():
         print(line)
+    for run in [r for r in box.runs if r.ended][:10]:
+        print(f"  run at {run.parameters or 'nominal'} ended early: {run.ended}")
     stopped = [run for run in box.runs if run.error]
     for run in stopped[:10]:
         print(f"  run at {run.parameters or 'nominal'} stopped: {run.error.splitlines()[0]}")

@@ -37,6 +37,7 @@ GET_DERIVATIVES, GET_OUTPUTS, COMPLETED_STEP = 16, 32, 64
 #: Status of an instance: running, or ended by the FMU (else the FMI status of the failure).
 RUNNING, ENDED = 0, -1
 
+_DISCARD = 2
 _CALLS = {SET_TIME: "set time", SET_STATES: "set continuous states", SET_INPUTS: "set inputs",
           DO_STEP: "doStep", GET_DERIVATIVES: "get derivatives", GET_OUTPUTS: "get outputs",
           COMPLETED_STEP: "completed integrator step"}
@@ -127,6 +128,7 @@ class InstanceBatch:
         self.events = np.zeros(self.n, dtype=np.int32)
         self.messages: list[str] = [""] * self.n
         self.infos: list[Any] = [None] * self.n
+        self.stopped_by_master = False  # stop() was called since the caller last looked
         try:
             for i, name in enumerate(names):
                 instance = open_fmu(binary, interface, name, logging_on=logging_on)
@@ -214,6 +216,10 @@ class InstanceBatch:
             if self.messages[i]:
                 continue
             call = _CALLS.get(int(self.failed_call[i]), "a call")
+            if self.status[i] == _DISCARD and self.failed_call[i] == DO_STEP:
+                ended, _ = self.instances[i].terminated()  # FMI 2.0: Discard + Terminated
+                if ended:
+                    self.status[i] = ENDED
             if self.status[i] == ENDED:
                 self.messages[i] = f"the FMU ended the simulation ({call})"
             else:
@@ -222,9 +228,11 @@ class InstanceBatch:
                     f": {problem}" if problem else " (the FMU logged no message)")
 
     def stop(self, i: int, message: str, status: int = 3) -> None:
-        """Mark instance `i` failed (by the master, e.g. an event it could not handle)."""
+        """Mark instance `i` stopped by the caller (an event it could not handle, an end it
+        asked for outside the loop, its point stopped elsewhere); the loop skips it."""
         if self.status[i] == RUNNING:
             self.status[i], self.messages[i] = status, message
+            self.stopped_by_master = True
 
     def failure(self, i: int) -> str:
         """Why instance `i` stopped ('' while it runs)."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
@@ -33,8 +33,13 @@ class CheckOutcome:
     time: float  # where the value occurred
     threshold: float | None = None  # settles: the level
     note: str = ""  # why there is no value (a bound the design could not give)
+    early: str = ""  # why the run ended before its stop time (the values are of what it ran)
 
     def describe(self) -> str:
+        """The verdict in one line; a run that ended early says so on it."""
+        return self._verdict() + (f"; the run ended early: {self.early}" if self.early else "")
+
+    def _verdict(self) -> str:
         verdict = "PASS" if self.passed else "FAIL"
         if self.note:
             return f"{verdict} {self.name}: {self.note}"
@@ -65,7 +70,8 @@ def _column_names(names: list[str], scenario: Scenario, signal: Sequence[str]) -
             columns.append(s)
             continue
         vector = sorted((n for n in names if re.fullmatch(re.escape(s) + r"\d+", n)),
-                        key=lambda n: int(n[len(s):]))
+                        key=lambda n: int(n[len(s):])) or \
+            [n for n in names if re.fullmatch(re.escape(s) + r"\[[0-9,]+\]", n)]  # x[1], ...
         if not vector:
             raise InputError(f"{scenario.path} [[check]]: no result column {s!r}")
         columns.extend(vector)
@@ -95,12 +101,15 @@ def settling_time(time: np.ndarray, values: np.ndarray, threshold: float) -> flo
 
 def evaluate_checks(scenario: Scenario, result: np.ndarray, failed: bool,
                     bounds: Mapping[str, float],
-                    unbounded: str = "the design gave no bound") -> tuple[CheckOutcome, ...]:
+                    unbounded: str = "the design gave no bound",
+                    early: str = "") -> tuple[CheckOutcome, ...]:
     """Hold `result` against the scenario's checks (``failed``: the run stopped early).
 
     A check whose bound is a design quantity missing from `bounds` fails, saying
-    `unbounded` (why the design gave none). This is :class:`CheckMonitor` on one point's
-    whole result: a batch's points are judged by the very same reduction.
+    `unbounded` (why the design gave none). `early` says why a run ended before its stop
+    time (an FMU that ended the simulation, or an error): each outcome carries it. This is
+    :class:`CheckMonitor` on one point's whole result: a batch's points are judged by the
+    very same reduction.
     """
     names = list(result.dtype.names)
     monitor = CheckMonitor(scenario, names, 1, bounds, unbounded, times=result["time"])
@@ -108,7 +117,7 @@ def evaluate_checks(scenario: Scenario, result: np.ndarray, failed: bool,
         np.column_stack([result[n] for n in names]) if len(result) else
         np.empty((0, len(names))))[:, monitor.columns]
     monitor.consume(rows, 0, np.array([len(result)]))
-    return monitor.outcomes([failed], [len(result)])[0]
+    return monitor.outcomes([failed], [len(result)], [early])[0]
 
 
 class CheckMonitor:
@@ -218,15 +227,18 @@ class CheckMonitor:
                     self.above_row[c] = np.where(any_above, first + last_above,
                                                  self.above_row[c])
 
-    def outcomes(self, failed: Sequence[bool],
-                 rows: Sequence[int]) -> list[tuple[CheckOutcome, ...]]:
-        """Every point's verdicts: `failed` says which points' runs stopped early, `rows`
-        how many rows each recorded."""
+    def outcomes(self, failed: Sequence[bool], rows: Sequence[int],
+                 early: Sequence[str] | None = None) -> list[tuple[CheckOutcome, ...]]:
+        """Every point's verdicts: `failed` says which points' runs failed, `rows` how many
+        rows each recorded, `early` why a run ended before its stop time ('' if it did not)."""
         result = []
         for i in range(self.n):
             outcomes = []
             for c, check in enumerate(self.scenario.checks):
-                outcomes.append(self._outcome(c, check, i, bool(failed[i]), int(rows[i])))
+                outcome = self._outcome(c, check, i, bool(failed[i]), int(rows[i]))
+                if early is not None and early[i]:
+                    outcome = replace(outcome, early=early[i])
+                outcomes.append(outcome)
             result.append(tuple(outcomes))
         return result
 

@@ -47,6 +47,8 @@ class RunResult:
     checks: tuple[CheckOutcome, ...]
     error: str | None = None
     bounds: Mapping[str, float] = field(default_factory=dict)
+    ended: str | None = None  # an FMU ended the run before its stop time (not an error)
+    notes: tuple[str, ...] = ()  # what the FMU blocks skipped (String outputs)
 
     @property
     def passed(self) -> bool:
@@ -98,16 +100,22 @@ def run_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, float]
     if overrides:
         scenario = scenario.with_parameters(overrides)
     loop = build_loop(scenario, gain)
-    error = None
+    error = early = None
     try:
         result = loop.run(scenario.stop_time, record_to)
+        early = str(loop.ended) if loop.ended is not None else None
     except SimulationError as exc:
         result, error = exc.result, _blame_non_finite(loop, exc)
     finally:
         loop.close()
-    checks = evaluate_checks(scenario, result, error is not None, bounds or {}, unbounded)
+    why = early or (f"it stopped at t = {result['time'][-1]:.6g} on an error (below)"
+                    if error is not None and len(result) else "")
+    checks = evaluate_checks(scenario, result, error is not None, bounds or {}, unbounded,
+                             early=why)
+    notes = tuple(n for block in loop.blocks.values() for n in getattr(block, "notes", ()))
     return RunResult(scenario=scenario.name, parameters=dict(scenario.plant.parameters),
-                     result=result, checks=checks, error=error, bounds=dict(bounds or {}))
+                     result=result, checks=checks, error=error, bounds=dict(bounds or {}),
+                     ended=early, notes=notes)
 
 
 def _blame_non_finite(loop: Any, error: SimulationError) -> str:
@@ -178,7 +186,8 @@ def _from_exit(scenario: Scenario, overrides: Mapping[str, float], bounds: Mappi
              "interrupted": f"interrupted; last completed time {last}",
              "raised": str(ended.value)}[ended.kind]
     if len(result) and "time" in result.dtype.names and len(result.dtype.names) > 1:
-        checks = evaluate_checks(scenario, result, True, bounds, unbounded)
+        checks = evaluate_checks(scenario, result, True, bounds, unbounded,
+                                 early=f"it stopped at t = {result['time'][-1]:.6g} ({ended.kind})")
     else:
         checks = failed_checks(scenario, error)
     return RunResult(scenario=scenario.name, parameters=dict(scenario.plant.parameters),
@@ -259,13 +268,24 @@ def run_batch(scenario: Scenario, points: Sequence[Mapping[str, float]],
     stops = run.stops
     rows = [stops[i].rows if i in stops else run.rows for i in range(len(points))]
     failed = [i in stops and not stops[i].ended for i in range(len(points))]
-    outcomes = monitor.outcomes(failed, rows)
+    early = [_early(stops[i]) if i in stops else "" for i in range(len(points))]
+    outcomes = monitor.outcomes(failed, rows, early)
     empty = np.zeros(0, result_dtype(names))
+    notes = tuple(n for block in loop.blocks.values() for n in getattr(block, "notes", ()))
     return [RunResult(scenario=scenario.name,
                       parameters={**scenario.plant.parameters, **dict(p)}, result=empty,
-                      checks=outcomes[i], error=stops[i].describe() if i in stops else None,
-                      bounds=bounds)
+                      checks=outcomes[i],
+                      error=stops[i].describe() if i in stops and not stops[i].ended else None,
+                      bounds=bounds, notes=notes,
+                      ended=stops[i].describe() if i in stops and stops[i].ended else None)
             for i, p in enumerate(points)]
+
+
+def _early(stop: Any) -> str:
+    """Why a point's run ended before its stop time, for its checks' lines."""
+    if stop.ended:
+        return stop.describe()
+    return f"it stopped at t = {stop.time:.6g} on an error (below)"
 
 
 def _batch_in_child(scenario: Scenario, points: list[dict[str, float]],

@@ -1,17 +1,29 @@
 """An FMU as a block of the loop: Co-Simulation (``doStep``) or Model Exchange (master-integrated).
 
-The block's ports are the FMU's Real variables, named as in ``modelDescription.xml``: its
-inputs (causality ``input``) and, by default, its outputs (causality ``output``); any other
-variable can be read as an output too. Which outputs depend directly on which inputs comes
-from the ``ModelStructure`` (``<Outputs>`` dependencies), so the master orders an FMU before
-the blocks that read it whenever its outputs are states (a plant), and after its inputs'
-sources when they feed through (a static map such as ``BJTBias``).
+The block's ports are the FMU's Real scalars, named as in ``modelDescription.xml`` (an
+element of an FMI 3.0 array variable as ``x[2]``): its inputs (causality ``input``) and, by
+default, its outputs (causality ``output``; aliases of one variable once). Any other variable
+can be read as an output too, and so can variables of other numeric types (Integer, Boolean,
+Enumeration, ...: recorded as numbers, Booleans as 0 and 1); a String or Binary variable is
+skipped, with a note (:attr:`FMUBlock.notes`). Variables of other types the block does not
+name are ignored. Which outputs depend directly on which inputs comes from the
+``ModelStructure`` (``<Outputs>`` dependencies), so the master orders an FMU before the blocks
+that read it whenever its outputs are states (a plant), and after its inputs' sources when
+they feed through (a static map such as ``BJTBias``).
+
+A Model Exchange FMU's discrete inputs (variability ``discrete``) are set in event mode, at
+the communication points only, as FMI requires; a Co-Simulation FMU takes them with the
+others. An FMU that ends the simulation itself (``fmi2Discard`` with ``fmi2Terminated``,
+``terminateSimulation``) ends the run at that time, with its last row
+(:meth:`~fmi_pd.sim.stepper.Stepper.end`).
 
 Optionally the block also outputs a Jacobian of some of its variables with respect to others,
 from ``fmi2GetDirectionalDerivative`` (e.g. the ``J`` of eq. 56 for the scheme of Figure 5).
 
 The block is driven by its :class:`FMURunner`: one instance per point of the run, all of them
-driven by one call per phase into the batch loop (:mod:`fmi_pd.fmi.batch`).
+driven by one call per phase into the batch loop (:mod:`fmi_pd.fmi.batch`) when the block's
+ports are scalar Reals (the per-step path of plants); an FMU with other ports (elements of
+arrays, values of other types, discrete inputs) is driven instance by instance.
 """
 
 from __future__ import annotations
@@ -27,10 +39,14 @@ from fmi_pd.fmi import (
     FMUBinaryBase,
     FMUInstanceBase,
     TerminateRequested,
+    distinct,
+    elements,
+    find_element,
     handle_event,
     initialize,
-    is_real_scalar,
     load_binary,
+    n_event_indicators,
+    no_scalar,
     open_fmu,
     read_description,
     state_names,
@@ -55,8 +71,6 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["FMUBlock", "FMURunner"]
 
-_DOUBLE = ctypes.sizeof(ctypes.c_double)
-
 
 class FMUBlock(Block):
     """An FMU in a :class:`~fmi_pd.sim.loop.Loop`.
@@ -73,8 +87,9 @@ class FMUBlock(Block):
         Values set after instantiation, before initialization: parameters, start values of
         states, initial inputs.
     outputs : sequence of str, optional
-        The variables the block outputs (and the run records); all causality ``output``
-        variables by default.
+        The variables the block outputs (and the run records): Reals, and other numeric types
+        (recorded as numbers); String and Binary ones are skipped with a note. By default
+        every Real causality ``output`` scalar (an alias of another once).
     sample_time : float, optional
         CS only: communication step of this FMU, a multiple of the master step (default: the
         master step). Its outputs are held between its steps.
@@ -96,8 +111,12 @@ class FMUBlock(Block):
     ----------
     input_names, output_names : tuple of str
         The ports.
+    discrete_inputs : frozenset of str
+        The inputs of variability ``discrete`` (ME: set in event mode).
     state_names : tuple of str
         The continuous states (ME), in the order of ``fmi2GetContinuousStates``.
+    notes : tuple of str
+        What the block skipped of what it was asked (String outputs), one sentence each.
     """
 
     def __init__(self, fmu: str | Path, kind: str = "CS", *,
@@ -121,23 +140,41 @@ class FMUBlock(Block):
         if (md.coSimulation if kind == "CS" else md.modelExchange) is None:
             raise InputError(f"{self.fmu.name}: has no "
                              f"{'Co-Simulation' if kind == 'CS' else 'Model Exchange'} interface")
-        variables = {v.name: v for v in md.modelVariables}
+        scalars = elements(md)
+
+        def element(name: str, what: str):
+            found = find_element(md, name)
+            if found is None:
+                raise InputError(f"{self.fmu.name}: {what}: {no_scalar(md, name)}")
+            return found
 
         def real(name: str, what: str) -> str:
-            if name not in variables:
-                raise InputError(f"{self.fmu.name}: {what}: no variable named {name!r}")
-            variable = variables[name]
-            if not is_real_scalar(variable):
-                raise InputError(f"{self.fmu.name}: {what}: {name!r} is not a Real variable "
-                                 f"(a scalar Real or Float64)")
-            return name
+            found = element(name, what)
+            if not found.is_real:
+                raise InputError(f"{self.fmu.name}: {what}: {name!r} is {found.type}, not a Real "
+                                 f"variable (a Real or Float64)")
+            return found.name
 
         self.start_values = {real(k, "start"): float(v) for k, v in (start or {}).items()}
-        self.input_names = tuple(v.name for v in md.modelVariables
-                                 if v.causality == "input" and is_real_scalar(v))
-        selected = tuple(real(n, "outputs") for n in outputs) if outputs is not None else \
-            tuple(v.name for v in md.modelVariables
-                  if v.causality == "output" and is_real_scalar(v))
+        inputs = [e for e in scalars.values()
+                  if e.causality == "input" and e.is_real and not e.clocked]
+        self.input_names = tuple(e.name for e in inputs)
+        self.discrete_inputs = frozenset(e.name for e in inputs if e.variability == "discrete")
+        notes: list[str] = []
+        if outputs is None:
+            selected = tuple(distinct(md, [e.name for e in scalars.values()
+                                           if e.causality == "output" and e.is_real]))
+        else:
+            chosen = []
+            for name in outputs:
+                found = element(name, "outputs")
+                if found.is_numeric:
+                    chosen.append(found.name)
+                else:
+                    notes.append(f"{self.fmu.name}: {found.name!r} is a {found.type} variable: "
+                                 f"not recorded (a result holds numbers)")
+            selected = tuple(chosen)
+        self.notes = tuple(notes)
         self.variable_outputs = selected
         self.state_names = tuple(state_names(md))
 
@@ -155,22 +192,23 @@ class FMUBlock(Block):
         if len(set(self.output_names)) != len(self.output_names):
             raise InputError(f"{self.fmu.name}: output names repeat: {list(self.output_names)}")
 
-        # Direct feedthrough, from <ModelStructure><Outputs> (no entry: depends on all inputs).
+        # Direct feedthrough, from <ModelStructure><Outputs> (no entry: depends on all inputs;
+        # an array variable's dependencies are those of each of its elements).
         inputs = set(self.input_names)
         structure = {u.variable.name: u.dependencies for u in md.outputs}
         feeds: set[str] = set()
         for name in selected:
-            deps = structure.get(name)
+            deps = structure.get(scalars[name].variable.name)
             if deps is None:  # not listed, or listed without dependencies: all inputs
                 feeds |= inputs
             else:
-                feeds |= {d.name for d in deps} & inputs
+                feeds |= {e for d in deps for e in _element_names(scalars, d)} & inputs
         if self.jacobian is not None:
             feeds |= inputs
         if feedthrough is not None:  # the user's word, for FMUs with no ModelStructure info
             feeds = set(inputs) if feedthrough else set()
         self.feedthrough = frozenset(feeds)
-        self.n_event_indicators = int(md.numberOfEventIndicators or 0)
+        self.n_event_indicators = n_event_indicators(md)
         self._binary: FMUBinaryBase | None = None
 
     # -- the Block protocol -------------------------------------------------------------
@@ -237,6 +275,12 @@ class FMUBlock(Block):
         return f"FMUBlock({str(self.fmu)!r}, kind={self.kind!r})"
 
 
+def _element_names(scalars: Mapping[str, Any], variable: Any) -> list[str]:
+    """The names of the scalars of `variable` (itself, or the elements of an array)."""
+    return [name for name, e in scalars.items() if e.variable is variable] \
+        if getattr(variable, "dimensions", None) else [variable.name]
+
+
 class FMURunner(Runner):
     """Drives the FMU's instances, one per point, through the batch loop.
 
@@ -274,16 +318,9 @@ class FMURunner(Runner):
                                        f"master does not handle them")
         self.instances = self.batch.instances
         lo = run.slot[(name, block.output_names[0])] if block.output_names else 1
-        self.batch.bind_outputs(block.variable_outputs, run.values, lo)
+        self._wire_outputs(block, lo)
         self.connected = [p for p in block.input_names if (name, p) in loop.sources]
-        slots = [run.slot[loop.sources[(name, p)]] for p in self.connected]
-        if slots and slots == list(range(slots[0], slots[0] + len(slots))):
-            self.gather = None  # the sources are consecutive rows: the loop reads them there
-            self.batch.bind_inputs(self.connected, run.values, slots[0])
-        else:
-            self.gather = np.asarray(slots, dtype=np.intp)
-            self.u = np.zeros((len(slots), n))
-            self.batch.bind_inputs(self.connected, self.u)
+        self._wire_inputs(block, loop)
         # Inputs are set before reading outputs when some feed through, and always for an ME
         # FMU without states (a function block: nothing else would set them).
         self.feeds_through = bool(block.feedthrough_inputs() & set(self.connected)) or (
@@ -310,6 +347,113 @@ class FMURunner(Runner):
         # this process dies in it (one store per call).
         self.active, self.index = run.active, run.block_index[name]
 
+    # -- wiring: the batch loop for scalar Reals, each instance for the rest ----------------
+    def _wire_outputs(self, block: FMUBlock, lo: int) -> None:
+        """Scalar Real outputs go through the batch loop, straight into their signal rows
+        when they are all such; the others (elements of arrays, other numeric types) are read
+        instance by instance (:meth:`_read_slow`)."""
+        run, names = self.run, list(block.variable_outputs)
+        kinds = block.binary.elements(names)
+        fast = [j for j, e in enumerate(kinds) if e.is_real and e.size == 1]
+        self.slow_outputs = None
+        if len(fast) == len(names):
+            self.fast_rows = None
+            self.batch.bind_outputs(names, run.values, lo)
+            return
+        self.fast_rows = np.asarray([lo + j for j in fast], dtype=np.intp)
+        self.y_fast = np.zeros((len(fast), run.n_points))
+        self.batch.bind_outputs([names[j] for j in fast], self.y_fast)
+        slow = [j for j in range(len(names)) if j not in fast]
+        self.slow_rows = np.asarray([lo + j for j in slow], dtype=np.intp)
+        self.slow_outputs = [inst.numeric_values([names[j] for j in slow])
+                             for inst in self.instances]
+
+    def _wire_inputs(self, block: FMUBlock, loop: Any) -> None:
+        """Scalar Real inputs go through the batch loop (read straight from their source
+        rows when those are consecutive); elements of arrays are set instance by instance,
+        and so are a Model Exchange FMU's discrete inputs, in event mode
+        (:meth:`_set_discrete_inputs`)."""
+        run, name, n = self.run, self.name, self.run.n_points
+        kinds = dict(zip(self.connected, block.binary.elements(self.connected)))
+        discrete = [p for p in self.connected if self.me and p in block.discrete_inputs]
+        slow = [p for p in self.connected if p not in discrete and kinds[p].size != 1]
+        fast = [p for p in self.connected if p not in discrete and p not in slow]
+        slots = [run.slot[loop.sources[(name, p)]] for p in fast]
+        if slots and slots == list(range(slots[0], slots[0] + len(slots))):
+            self.gather = None  # the sources are consecutive rows: the loop reads them there
+            self.batch.bind_inputs(fast, run.values, slots[0])
+        else:
+            self.gather = np.asarray(slots, dtype=np.intp)
+            self.u = np.zeros((len(slots), n))
+            self.batch.bind_inputs(fast, self.u)
+        self.slow_inputs = self._per_instance(slow, loop)
+        self.discrete = self._per_instance(discrete, loop)
+
+    def _per_instance(self, ports: list[str], loop: Any) -> Any:
+        """Per instance, prepared buffers of `ports` and their source rows (None: no ports)."""
+        if not ports:
+            return None
+        rows = np.asarray([self.run.slot[loop.sources[(self.name, p)]] for p in ports],
+                          dtype=np.intp)
+        buffers = [inst.real_values(ports) for inst in self.instances]
+        for buffer in buffers:
+            buffer.array[:] = np.nan  # so that the first call sets them all
+        return rows, buffers
+
+    def _read_slow(self) -> None:
+        """The outputs the batch loop does not read, instance by instance, into their rows."""
+        self.run.values[self.fast_rows] = self.y_fast
+        for i, buffer in enumerate(self.slow_outputs):
+            if self.batch.status[i] == RUNNING:
+                try:
+                    buffer.get()
+                except TerminateRequested as end:
+                    self._end(i, end)
+                    continue
+                except Exception as exc:
+                    self.batch.stop(i, str(exc))
+                    continue
+                self.run.values[self.slow_rows, i] = buffer.array
+
+    def _set_slow(self) -> None:
+        """The inputs the batch loop does not set (elements of arrays), where they changed."""
+        rows, buffers = self.slow_inputs
+        values = self.run.values
+        for i, buffer in enumerate(buffers):
+            if self.batch.status[i] == RUNNING:
+                new = values[rows, i]
+                if not np.array_equal(new, buffer.array):
+                    buffer.array[:] = new
+                    try:
+                        buffer.set()
+                    except Exception as exc:
+                        self.batch.stop(i, str(exc))
+
+    def _set_discrete_inputs(self, t: float) -> None:
+        """ME, at t_n: the connected discrete inputs, where one changed, set in event mode with
+        the event iteration (FMI lets Model Exchange change them there only)."""
+        rows, buffers = self.discrete
+        values = self.run.values
+        for i, buffer in enumerate(buffers):
+            if self.batch.status[i] != RUNNING:
+                continue
+            new = values[rows, i]
+            if np.array_equal(new, buffer.array):
+                continue
+            buffer.array[:] = new
+            try:
+                if handle_event(self.instances[i], buffer) and self.states is not None:
+                    a, b = self.states
+                    self.run.state[a:b, i] = self.instances[i].get_continuous_states()
+            except TerminateRequested as end:
+                self._end(i, end)
+            except Exception as exc:
+                self.batch.stop(i, str(exc))
+
+    def _end(self, i: int, end: TerminateRequested) -> None:
+        """Instance `i` asked to end the simulation: its point ends (a clean end)."""
+        self.batch.stop(i, str(end), ENDED)
+
     def prepare(self, staged: set[str]) -> None:
         """A CS plant stepped at every step, whose outputs do not feed through and that has
         no Jacobian outputs, needs one call per step when it is the loop's only CS FMU and
@@ -318,20 +462,28 @@ class FMURunner(Runner):
         them). With other CS FMUs, all inputs must be set before any step, as phase 5 does."""
         if (not self.me and self.k is None and not self.feeds_through and self.jacobian is None
                 and not self.run.integrated_any and len(self.run.cs) == 1
-                and self.run.loop.master != "jacobi"):
+                and self.run.loop.master != "jacobi" and self.slow_outputs is None
+                and self.slow_inputs is None):
             self._fused = True
             self._step_flags = SET_INPUTS | DO_STEP | GET_OUTPUTS
 
     def _call(self, flags: int, t: float, h: float = 0.0) -> None:
         """One batch call; the points whose instance stopped in it stop in the stepper."""
         self.active.value = self.index
-        if self.gather is not None and flags & SET_INPUTS:
-            np.take(self.run.values, self.gather, axis=0, out=self.u)
-        if self.batch.call(flags, t, h):
+        if flags & SET_INPUTS:
+            if self.gather is not None:
+                np.take(self.run.values, self.gather, axis=0, out=self.u)
+            if self.slow_inputs is not None:
+                self._set_slow()
+        stopped = self.batch.call(flags, t, h)
+        if flags & GET_OUTPUTS and self.slow_outputs is not None:
+            self._read_slow()
+        if stopped or self.batch.stopped_by_master:
             self._report(t)
 
     def _report(self, t: float) -> None:
         batch = self.batch
+        batch.stopped_by_master = False
         stopped = [i for i in np.flatnonzero(batch.status != RUNNING) if self.run.alive[i]]
         if stopped:
             self.run.stop_points(stopped, self.name, t, [batch.failure(i) for i in stopped],
@@ -388,6 +540,8 @@ class FMURunner(Runner):
         if (self.k is not None and n % self.k) or (self._fused and n > 0):
             return  # held, or already read by the last step's call
         try:
+            if self.discrete is not None and self.feeds_through and n >= 0:
+                self._set_discrete_inputs(t)
             self._call(self._evaluate_flags, t)
             if self.jacobian is not None:
                 self._jacobian()
@@ -408,6 +562,8 @@ class FMURunner(Runner):
     def derivatives(self, t: float, row: int) -> None:
         """ME: the inputs (at t_n, or at a stage when stage blocks feed them), derivatives."""
         try:
+            if row == 0 and self.discrete is not None:
+                self._set_discrete_inputs(t)
             self.batch.bind_derivatives(self.run.slopes[row], self.states[0])
             inputs = SET_INPUTS if row == 0 or self.inputs_change_at_stages else 0
             self._call(inputs | GET_DERIVATIVES, t)

@@ -98,6 +98,7 @@ import numpy as np
 
 from fmi_pd.errors import InputError
 from fmi_pd.sim.block import Block, check_name
+from fmi_pd.sim.results import RunEnd
 from fmi_pd.sim.stepper import INTEGRATORS, MASTERS, Stepper, Stop, steps
 
 __all__ = ["Loop", "AlgebraicLoopError", "BatchRun", "INTEGRATORS", "MASTERS"]
@@ -180,6 +181,8 @@ class Loop:
             raise InputError(f"master: must be one of {MASTERS}, got {master!r}")
         self.step, self.start_time, self.integrator = float(step), float(start_time), integrator
         self.master = master
+        #: After :meth:`run`: which FMU ended that run before its stop time, or None.
+        self.ended: RunEnd | None = None
         self.blocks: dict[str, Block] = {}
         self.sources: dict[tuple[str, str], tuple[str, str]] = {}  # (dst, port) -> (src, port)
         for name, block in (blocks or {}).items():
@@ -310,7 +313,9 @@ class Loop:
         Returns
         -------
         numpy.ndarray
-            Structured, one row per grid point (``N + 1`` rows), fields :meth:`signal_names`.
+            Structured, one row per grid point (``N + 1`` rows), fields :meth:`signal_names`;
+            fewer when an FMU ended the simulation itself (then :attr:`ended` says which and
+            when, and the last row is that of the last grid point it reached).
 
         Raises
         ------
@@ -321,9 +326,12 @@ class Loop:
         """
         n_steps = steps(float(stop_time) - self.start_time, self.step, "stop_time - start_time",
                         minimum=0)
+        self.ended = None
         run = Stepper(self, n_steps, record_to)
         try:
-            return run.simulate()
+            result = run.simulate()
+            self.ended = run.ended
+            return result
         finally:
             run.free()
 

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 import numpy as np
 
 from fmi_pd.errors import InputError
-from fmi_pd.sim.results import Recorder, RunEnded, SimulationError
+from fmi_pd.sim.results import Recorder, RunEnd, SimulationError
 from fmi_pd.sim.runners import BlockError, Runner
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -139,6 +139,7 @@ class Stepper:
         self.block_index = {name: i for i, name in enumerate(loop.blocks)}
         self.alive = np.ones(self.n_points, dtype=bool)
         self.n_alive = self.n_points
+        self.ended: RunEnd | None = None  # a single run an FMU ended (simulate)
         self.stops: dict[int, Stop] = {}
 
         # The continuous states of every block that has some, in block order.
@@ -329,14 +330,17 @@ class Stepper:
         return self.recorder.result(0)
 
     def simulate(self) -> np.ndarray:
-        """A single point's run: its result, or :class:`SimulationError` (:class:`RunEnded`
-        when the FMU ended the simulation) with the rows before the stop."""
+        """A single point's run: its result (the rows up to where an FMU ended the run, then
+        :attr:`ended` says so), or :class:`SimulationError` with the rows before a failure."""
         self.step_loop()
         stop = self.stops.get(0)
         if stop is None:
             return self.recorder.result(0)
-        error = RunEnded if stop.ended else SimulationError
-        raise error(stop.describe(), self.recorder.result(0, stop.rows), stop.time, stop.block)
+        if stop.ended:
+            self.ended = RunEnd(stop.block, stop.time, self.t0 + self.n_steps * self.h)
+            return self.recorder.result(0, stop.rows)
+        raise SimulationError(stop.describe(), self.recorder.result(0, stop.rows), stop.time,
+                              stop.block)
 
     def _stage(self, t: float, row: int) -> None:
         """Evaluate the stage blocks at stage time `t` and write the derivatives into ``row``."""
