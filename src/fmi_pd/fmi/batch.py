@@ -127,6 +127,7 @@ class InstanceBatch:
         self.failed_call = np.zeros(self.n, dtype=np.int32)
         self.events = np.zeros(self.n, dtype=np.int32)
         self.messages: list[str] = [""] * self.n
+        self.ended_at = np.full(self.n, np.nan)  # where an instance that ended says it got to
         self.infos: list[Any] = [None] * self.n
         self.stopped_by_master = False  # stop() was called since the caller last looked
         try:
@@ -208,18 +209,21 @@ class InstanceBatch:
         self._flags.value, self._time.value, self._step.value = flags, t, h
         stopped = self._function(*self._args, self._flags, self._time, self._step)
         if stopped:
-            self._explain()
+            self._explain(t, h)
         return stopped
 
-    def _explain(self) -> None:
+    def _explain(self, t: float, h: float) -> None:
         for i in np.flatnonzero((self.status != RUNNING) & (self.failed_call != 0)):
             if self.messages[i]:
                 continue
             call = _CALLS.get(int(self.failed_call[i]), "a call")
             if self.status[i] == _DISCARD and self.failed_call[i] == DO_STEP:
-                ended, _ = self.instances[i].terminated()  # FMI 2.0: Discard + Terminated
+                ended, time = self.instances[i].terminated()  # FMI 2.0: Discard + Terminated
                 if ended:
                     self.status[i] = ENDED
+                    self.ended_at[i] = t if time is None else time
+            elif self.status[i] == ENDED and self.failed_call[i] == DO_STEP:
+                self.ended_at[i] = t + h  # FMI 3.0: terminateSimulation after its step
             if self.status[i] == ENDED:
                 self.messages[i] = f"the FMU ended the simulation ({call})"
             else:

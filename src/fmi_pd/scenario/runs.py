@@ -30,7 +30,7 @@ from fmi_pd.scenario.checks import CheckMonitor, CheckOutcome, evaluate_checks, 
 from fmi_pd.scenario.factories import build_loop, plant_fmus, scenario_fmu
 from fmi_pd.scenario.format import Scenario, load_scenario
 from fmi_pd.sim import FMUBlock, SimulationError, read_rows
-from fmi_pd.sim.results import result_dtype
+from fmi_pd.sim.results import RunEnd, result_dtype
 
 __all__ = ["RunResult", "RunsInterrupted", "run_scenario", "run_points", "run_batch",
            "check_points", "run_box", "box_points", "batches", "scenario_fmus",
@@ -268,7 +268,8 @@ def run_batch(scenario: Scenario, points: Sequence[Mapping[str, float]],
     stops = run.stops
     rows = [stops[i].rows if i in stops else run.rows for i in range(len(points))]
     failed = [i in stops and not stops[i].ended for i in range(len(points))]
-    early = [_early(stops[i]) if i in stops else "" for i in range(len(points))]
+    early = [_early(stops[i], scenario.stop_time) if i in stops else ""
+             for i in range(len(points))]
     outcomes = monitor.outcomes(failed, rows, early)
     empty = np.zeros(0, result_dtype(names))
     notes = tuple(n for block in loop.blocks.values() for n in getattr(block, "notes", ()))
@@ -277,14 +278,14 @@ def run_batch(scenario: Scenario, points: Sequence[Mapping[str, float]],
                       checks=outcomes[i],
                       error=stops[i].describe() if i in stops and not stops[i].ended else None,
                       bounds=bounds, notes=notes,
-                      ended=stops[i].describe() if i in stops and stops[i].ended else None)
+                      ended=early[i] if i in stops and stops[i].ended else None)
             for i, p in enumerate(points)]
 
 
-def _early(stop: Any) -> str:
+def _early(stop: Any, stop_time: float) -> str:
     """Why a point's run ended before its stop time, for its checks' lines."""
     if stop.ended:
-        return stop.describe()
+        return str(RunEnd(stop.block, stop.time, stop_time))
     return f"it stopped at t = {stop.time:.6g} on an error (below)"
 
 

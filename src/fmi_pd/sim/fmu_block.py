@@ -485,9 +485,35 @@ class FMURunner(Runner):
         batch = self.batch
         batch.stopped_by_master = False
         stopped = [i for i in np.flatnonzero(batch.status != RUNNING) if self.run.alive[i]]
-        if stopped:
-            self.run.stop_points(stopped, self.name, t, [batch.failure(i) for i in stopped],
-                                 [batch.status[i] == ENDED for i in stopped])
+        if not stopped:
+            return
+        # An FMU that ended the simulation at a communication point (the end of its CS step,
+        # or an ME FMU's completed integrator step) still gives the outputs there: they are
+        # the point's last row.
+        keep = [bool(batch.status[i] == ENDED and (
+            batch.failed_call[i] == COMPLETED_STEP  # ME: at t_n, its states integrated
+            or batch.ended_at[i] >= t + self.step - 1e-9 * self.step))  # CS: its whole step
+            for i in stopped]
+        for i, kept in zip(stopped, keep):
+            if kept:
+                self._read_one(i)
+        self.run.stop_points(stopped, self.name, t, [batch.failure(i) for i in stopped],
+                             [batch.status[i] == ENDED for i in stopped], keep)
+
+    def _read_one(self, i: int) -> None:
+        """The outputs of instance `i` alone, into its column of the signal rows."""
+        names = self.block.variable_outputs
+        if not names:
+            return
+        lo = self.run.slot[(self.name, self.block.output_names[0])]
+        try:
+            buffer = self.instances[i].numeric_values(names)
+            buffer.get()
+            self.run.values[lo:lo + len(names), i] = buffer.array
+        except Exception:  # an FMU that ended may refuse: its last row keeps what it had
+            return
+        if self.fast_rows is not None:  # the batch's copy of the loop's outputs, too
+            self.y_fast[:, i] = self.run.values[self.fast_rows, i]
 
     def stop_point(self, i: int, why: str) -> None:
         self.batch.stop(i, why, ENDED)

@@ -220,19 +220,24 @@ class Stepper:
         return limits
 
     def stop_points(self, points: Sequence[int], block: str, t: float,
-                    messages: Sequence[str], ended: Sequence[bool] | None = None) -> None:
-        """Points `points` stopped in `block` at time `t` (of the step, or of one of its
-        stages: the stop is dated at the step's communication point); the other runners stop
-        driving them, and the run goes on with the rest."""
+                    messages: Sequence[str], ended: Sequence[bool] | None = None,
+                    keep: Sequence[bool] | None = None) -> None:
+        """Points `points` stopped in `block` during the step of `t` (a stop in one of its
+        stages is dated at the step's communication point); the other runners stop driving
+        them, and the run goes on with the rest. A point that ended at a communication point
+        whose outputs it still gave (`keep`: its FMU's outputs are in the signal rows) keeps
+        the row of the next communication point to be recorded."""
         rows = self.recorder.n
-        t = self.t_step
+        next_time = self.t0 + rows * self.h  # the time of the next row to be recorded
         for j, i in enumerate(points):
             i = int(i)
             if not self.alive[i]:
                 continue
             self.alive[i] = False
             self.n_alive -= 1
-            self.stops[i] = Stop(block, float(t), rows, messages[j],
+            kept = keep is not None and keep[j]
+            self.stops[i] = Stop(block, float(next_time if kept else self.t_step),
+                                 rows + (1 if kept else 0), messages[j],
                                  bool(ended[j]) if ended is not None else False)
             for runner in self.runners.values():
                 if runner.name != block:
