@@ -1,8 +1,9 @@
 """The ``fmi-pd`` command line: a thin layer over the Python API.
 
 Exit codes, by class (:mod:`fmi_pd.errors`): 0 success; 1 a check failed, a run stopped, an
-FMU failed, or no gain meets eq. 2 (the report is printed); 2 bad input (the one-line message
-names the file, table and key, or the variable).
+FMU failed, no gain meets eq. 2 (the report is printed), or (``reproduce``) a scenario's
+stated agreement with the paper does not hold; 2 bad input (the one-line message names the
+file, table and key, or the variable).
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
         print("\n".join(report.lines()))
     if args.plot and report.curve is not None:
         print(f"wrote {plot_majorant(report, args.plot)}", file=sys.stderr if args.json else sys.stdout)
-    if not report.feasible:
+    if report.feasible is False:  # None: no gain to design (a [stability] table only)
         print(f"fmi-pd: the design is not certified: {report.message}", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_OK
@@ -141,17 +142,19 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from fmi_pd.progress import Progress
-    from fmi_pd.scenario.reproduce import reproduce
+    from fmi_pd.scenario.reproduce import paper_comparisons, reproduce
 
     progress = Progress("scenarios")
     report, outcomes = reproduce(args.out, progress=progress.update)
     progress.close()
     failed = [o.scenario.name for o in outcomes if not o.run.passed]
+    disagree = [f"{c.scenario} {c.key}" for c in paper_comparisons(outcomes) if not c.holds]
     print(f"wrote {report} ({len(outcomes)} scenarios)")
     if failed:
         print(f"checks failed in: {', '.join(failed)}")
-        return EXIT_FAILED
-    return EXIT_OK
+    if disagree:
+        print(f"stated agreements with the paper that do not hold: {', '.join(disagree)}")
+    return EXIT_FAILED if failed or disagree else EXIT_OK
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:

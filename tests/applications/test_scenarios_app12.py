@@ -9,11 +9,13 @@ the exact beta0 and (Remark 10) from far away with a left-extended reference.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
 import pytest
 from fmpy import read_model_description
+from scipy import optimize
 
 from fmi_pd.build import builtin_fmu
 from fmi_pd.scenario.checks import settling_time
@@ -23,9 +25,56 @@ from fmi_pd.scenario.format import load_scenario
 from helpers.paths import SCENARIOS
 
 
-# The expected value of Application 1 (the issue's "true root" of eq. 54).
-ROOT = np.array([0.606871998469, 5.931278656229])
-C_TOL = 1e-8  # |c| to be reached
+def _bjt_parameters() -> dict[str, float]:
+    md = read_model_description(str(builtin_fmu("BJTBias")))
+    return {v.name: float(v.start) for v in md.modelVariables if v.causality == "parameter"}
+
+
+def _c(v: np.ndarray, p: dict[str, float]) -> np.ndarray:
+    """eqs. 52-53 in numpy (an independent replica of the FMU's c(v))."""
+    v1, v2 = v
+    forward, reverse = math.exp(v1 / p["vT"]) - 1.0, math.exp((v1 - v2) / p["vT"]) - 1.0
+    g1 = p["Is"] / p["betaF"] * forward + p["Is"] / p["betaR"] * reverse
+    g2 = p["Is"] * forward - p["Is"] / (p["betaR"] / (1.0 + p["betaR"])) * reverse
+    rb = p["Rb1"] * p["Rb2"] / (p["Rb1"] + p["Rb2"])
+    return np.array([p["Rc"] * g2 + v2 + p["Re"] * (g1 + g2) - p["Va"],
+                     rb * g1 + v1 + p["Re"] * (g1 + g2) - p["Va"] * p["Rb1"] / (p["Rb1"] + p["Rb2"])])
+
+
+def _J(v: np.ndarray, p: dict[str, float], h=(0.01, 0.1)) -> np.ndarray:
+    """Central differences of :func:`_c` with increments h (eq. 56 with its h)."""
+    cols = []
+    for j, step in enumerate(h):
+        e = np.zeros(2)
+        e[j] = step
+        cols.append((_c(v + e, p) - _c(v - e, p)) / (2 * step))
+    return np.column_stack(cols)
+
+
+def _replica(v0, p, h, a=30.0, step=1e-3, stop=1.2) -> np.ndarray:
+    """The scheme of Figure 5 in numpy with RK4 (the master's integrator): v at `stop`."""
+    def f(x):
+        v, dv = x[:2], x[2:]
+        J = _J(v, p, h)
+        return np.concatenate([dv, np.linalg.solve(J, 2 * a * a * -_c(v, p) - 2 * a * J @ dv)])
+    x = np.array([*v0, 0.0, 0.0])
+    for _ in range(int(round(stop / step))):
+        k1 = f(x)
+        k2 = f(x + step / 2 * k1)
+        k3 = f(x + step / 2 * k2)
+        k4 = f(x + step * k3)
+        x = x + step / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x[:2]
+
+
+@pytest.fixture(scope="module")
+def root() -> np.ndarray:
+    """The root v_hat of c(v) = 0 (eq. 54) by a root finder on the replica."""
+    p = _bjt_parameters()
+    v = optimize.fsolve(lambda v: _c(v, p), [0.6, 5.9], fprime=lambda v: _J(v, p, (1e-7, 1e-7)),
+                        xtol=1e-14)
+    assert np.abs(_c(v, p)).max() < 1e-12
+    return v
 
 
 def _columns(result: np.ndarray, base: str, m: int) -> np.ndarray:
@@ -44,35 +93,99 @@ def _first_below(time: np.ndarray, values: np.ndarray, tol: float) -> float | No
 
 # ------------------------------------------------------------------ Application 1 --
 
-@pytest.mark.parametrize("row", [1, 2, 3])
-def test_app1_scheme_finds_the_root_of_table_1(row):
-    scenario = load_scenario(SCENARIOS / f"app1_bjt_v0_{row}.toml")
-    assert scenario.blocks["scheme"]["type"] == "InversionScheme"
-    assert scenario.blocks["scheme"]["a"] == 30.0 and scenario.stop_time == 1.2
+@functools.lru_cache(maxsize=None)
+def _app1(row: int, variant: str = ""):
+    scenario = load_scenario(SCENARIOS / f"app1_bjt_v0_{row}{variant}.toml")
     run = run_scenario(scenario)
     assert run.error is None
     assert run.passed, [c.describe() for c in run.checks]
-    result = run.result
+    return scenario, run.result
+
+
+@pytest.mark.parametrize("row", [1, 2, 3])
+def test_app1_scheme_finds_the_root_of_table_1(row, root):
+    scenario, result = _app1(row)
+    assert scenario.blocks["scheme"]["type"] == "InversionScheme"
+    assert scenario.blocks["scheme"]["a"] == 30.0 and scenario.stop_time == 1.2
+    jac = scenario.blocks["jac"]  # eq. 56, as the paper computes J
+    assert jac["jacobian_method"] == "finite-difference" and jac["jacobian_increment"] == [0.01, 0.1]
     v_hat = _columns(result, "scheme.q", 2)[-1]
-    # at least 7 significant digits: |v_hat_i - root_i| < 0.5e-7 |root_i|
-    rel = np.abs(v_hat - ROOT) / np.abs(ROOT)
+    rel = np.abs(v_hat - root) / np.abs(root)
     assert np.all(rel < 5e-8), rel
     c = _norm(result, "plant.c", 2)
     time = np.asarray(result["time"])
-    paper = math.hypot(scenario.paper_values["final:plant.c1"],
-                       scenario.paper_values["final:plant.c2"])
-    settle, first, note = settling_time(time, c, C_TOL), _first_below(time, c, C_TOL), ""
-    if not math.isfinite(settle):  # not settled within the paper's 1.2 s: run on to see when it does
-        longer = run_scenario(dataclasses.replace(scenario, stop_time=2.0)).result
-        t_long, c_long = np.asarray(longer["time"]), _norm(longer, "plant.c", 2)
-        settle, first = settling_time(t_long, c_long, C_TOL), _first_below(t_long, c_long, C_TOL)
-        note = " (beyond 1.2 s: from a 2.0 s run)"
+    settle = settling_time(time, c, 1e-5)
     v0 = _columns(result, "scheme.q", 2)[0]
     print(f"\nApp 1 v0 = [{v0[0]:g}, {v0[1]:g}]: v_hat = [{v_hat[0]:.15f}, {v_hat[1]:.15f}], "
-          f"rel. error vs root {rel.max():.1e}; |c(v_hat)| = {c[-1]:.3e} (Table 1: "
-          f"{paper:.3e}); |c| < {C_TOL:g} first at t = {first:.3f} s, for good from "
-          f"t = {settle:.3f} s{note}; max |c| on the way {c.max():.3g}")
-    assert settle is not None
+          f"rel. error vs root {rel.max():.1e}; |c(v_hat)| = {c[-1]:.3e}; |c| < 1e-5 for good "
+          f"from t = {settle:.3f} s; max |c| on the way {c.max():.3g}")
+    assert settle <= 1.2
+
+
+@pytest.mark.parametrize("row", [1, 2, 3])
+def test_app1_jacobians_are_eq56_and_the_exact_one(row):
+    """The FMU block's Jacobian outputs: central differences with eq. 56's increments, and
+    the FMU's directional derivatives, against the numpy replica along each run."""
+    p = _bjt_parameters()
+    for variant, h in (("", (0.01, 0.1)), ("_dd", (1e-6, 1e-6))):
+        _, result = _app1(row, variant)
+        v = _columns(result, "scheme.q", 2)
+        J = np.stack([_columns(result, f"jac.J{i}", 2) for i in (1, 2)], axis=1)
+        for k in (0, len(v) // 3, -1):
+            expected = _J(v[k], p, h)
+            np.testing.assert_allclose(J[k], expected, rtol=1e-6 if variant else 1e-9,
+                                       atol=1e-9 * np.abs(expected).max())
+    # the increments matter: at v0 the two Jacobians differ (exp(v1 / vT) is curved)
+    fd, dd = (_app1(row, v)[1]["jac.J11"][0] for v in ("", "_dd"))
+    assert abs(fd - dd) > 1e-3 * abs(dd)
+
+
+def test_app1_eq56_run_is_the_numpy_replica():
+    """|c| at 1.2 s from v0 = [0, 0] with eq. 56's J: the FMU run and a numpy RK4 replica."""
+    p = _bjt_parameters()
+    scenario, result = _app1(1)
+    v_fmu = _columns(result, "scheme.q", 2)[-1]
+    v_numpy = _replica(scenario.blocks["scheme"]["q0"], p, (0.01, 0.1))
+    c_fmu, c_numpy = np.linalg.norm(_c(v_fmu, p)), np.linalg.norm(_c(v_numpy, p))
+    print(f"\n|c(1.2)| with eq. 56's J: FMU run {c_fmu:.4e}, numpy replica {c_numpy:.4e}")
+    assert c_fmu == pytest.approx(c_numpy, rel=1e-3)
+    assert c_fmu == pytest.approx(float(_norm(result, "plant.c", 2)[-1]), rel=1e-6)
+
+
+@pytest.mark.parametrize("row", [1, 2, 3])
+def test_app1_table_1_entries_and_their_verdicts(row, root):
+    """Each [paper] entry: a stated agreement holds within its tolerance; the misprints are
+    what their explanations say."""
+    scenario, result = _app1(row)
+    paper = scenario.paper_values
+    for i in (1, 2):
+        printed = paper[f"initial:plant.c{i}"]
+        ours = float(result[f"plant.c{i}"][0])
+        assert ours == pytest.approx(_c(np.array(scenario.blocks["scheme"]["q0"]), _bjt_parameters())[i - 1],
+                                     rel=1e-14, abs=1e-14)
+        if printed.verdict == "agrees":
+            assert ours == pytest.approx(printed.value, rel=printed.tolerance)
+        else:  # row 3: Table 1 drops the factor 10^7 of c(v0)
+            assert row == 3 and printed.verdict == "misprint" and "10^7" in printed.explanation
+            assert ours == pytest.approx(printed.value * 1e7, rel=1e-13)
+        printed = paper[f"final:scheme.q{i}"]
+        ours = float(result[f"scheme.q{i}"][-1])
+        if printed.verdict == "agrees":
+            assert ours == pytest.approx(printed.value, rel=printed.tolerance)
+        else:  # row 2: Table 1 drops a digit of v_hat2
+            assert (row, i, printed.verdict) == (2, 2, "misprint")
+            assert abs(printed.value - root[1]) > 5e-11  # not the root the row's |c| implies
+            assert ours == pytest.approx(5.931278656228555, rel=1e-14)  # the digit put back
+            assert root[1] == pytest.approx(5.931278656228555, rel=1e-13)
+        for variant in ("", "_dd"):
+            entry = load_scenario(SCENARIOS / f"app1_bjt_v0_{row}{variant}.toml").paper_values[
+                f"final:plant.c{i}"]
+            assert entry.verdict == "unprinted" and "tolerances" in entry.explanation
+    if row == 1:  # c(v_hat) after 1.2 s: not Table 1's size, but its direction (the slow mode)
+        c = np.array([result["plant.c1"][-1], result["plant.c2"][-1]])
+        printed = np.array([paper[f"final:plant.c{i}"].value for i in (1, 2)])
+        assert c[0] / c[1] == pytest.approx(printed[0] / printed[1], rel=0.01)
+        assert np.linalg.norm(c) > 100 * np.linalg.norm(printed)
 
 
 # ------------------------------------------------------------------ Application 2 --

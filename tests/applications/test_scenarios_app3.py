@@ -36,8 +36,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from scipy import optimize
+
 from fmi_pd.design import majorant_curve, tracking_bounds
 from fmi_pd.plant.fmu_plant import fmu_plant
+from fmi_pd.scenario.design_step import design_scenario
 from fmi_pd.scenario.factories import build_loop, make_reference, plant_fmu_path
 from fmi_pd.scenario.runs import RunResult, run_box, run_scenario
 from fmi_pd.scenario.format import Scenario, load_scenario
@@ -139,6 +142,123 @@ def test_references_start_at_the_robot_at_rest():
         assert load(name).reference == joint
     for name in ("app3_a5", "app3_a6"):
         assert load(name).reference == ws
+
+
+# ----------------------------------------- the gains over the paper's regions ---
+
+PI = np.pi
+ALL_ANGLES = {f"beta{i}": (-PI, PI) for i in (1, 2, 3)}                       # eqs. 62-63
+PAPER_BOX = {"beta1": (-PI, PI), "beta2": (-11 * PI / 12, -PI / 12),
+             "beta3": (-11 * PI / 12, -PI / 12)}                              # eqs. 64-65
+
+
+@functools.lru_cache(maxsize=None)
+def design(name: str):
+    """The scenario's design over its regions (positivity only: no majorant)."""
+    return design_scenario(load(name), majorant=False)
+
+
+def _worst_over_box(value, box: dict, n: int = 41) -> float:
+    """min of value(beta2, beta3, p) over a grid of the (beta2, beta3) box and the payload
+    vertices, refined by a bounded local optimiser (independent of fmi_pd's scan)."""
+    b2 = np.linspace(*box["beta2"], n)
+    b3 = np.linspace(*box["beta3"], n)
+    best = (np.inf, None, None)
+    for p in VERTICES:
+        for x in b2:
+            for y in b3:
+                v = value(np.array([0.0, x, y]), p)
+                if v < best[0]:
+                    best = (v, (x, y), p)
+    _, start, p = best
+    res = optimize.minimize(lambda z: value(np.array([0.0, *z]), p), start, method="L-BFGS-B",
+                            bounds=[box["beta2"], box["beta3"]])
+    return min(best[0], float(res.fun))
+
+
+def _M(beta, p):
+    return rr.inertia_matrix(beta, {**rr.DEFAULT_PARAMS, "p1": p[0], "p2": p[1]})
+
+
+def test_the_designs_use_the_paper_regions_and_keep_the_trajectory_ones():
+    for name in ("app3_a1", "app3_a2", "app3_a3", "app3_a3_a5", "app3_a3_noise", "app3_a4",
+                 "app3_a5"):
+        d = load(name).design
+        box = ALL_ANGLES if name in JOINT else PAPER_BOX
+        assert set(d.region) == set(box), name
+        for key, (lo, hi) in box.items():
+            assert d.region[key] == pytest.approx((lo, hi), abs=1e-15)
+        assert set(d.regions) == {"trajectory"} and "y" in d.regions["trajectory"]
+
+
+def test_G_a_and_G_b_over_every_joint_angle():
+    """eqs. 62-63 from the FMU over the paper's region, against the robot reference: G_a =
+    max lambda_max(M) I, G_b = g diag(3, 2, 1) with g = 2 / min lambda_min(M^-1 W + W M^-1);
+    over our trajectory's region both need less."""
+    W = np.diag([3.0, 2.0, 1.0])
+    expected = {
+        "app3_a1": -_worst_over_box(lambda b, p: -np.linalg.eigvalsh(_M(b, p))[-1], ALL_ANGLES),
+        "app3_a2": 2.0 / _worst_over_box(lambda b, p: np.linalg.eigvalsh(
+            np.linalg.inv(_M(b, p)) @ W + W @ np.linalg.inv(_M(b, p)))[0], ALL_ANGLES)}
+    for name, g in expected.items():
+        report = design(name)
+        paper = load(name).paper_values["design:g_min"]
+        print(f"\n{name}: g_min = {report.g_min:.6g} over every joint angle (reference robot: "
+              f"{g:.6g}; paper {paper.value}); over the trajectory's region "
+              f"{report.regions[0]['g_min']:.6g}")
+        assert report.g_min == pytest.approx(g, rel=1e-6)
+        assert report.g_min == pytest.approx(paper.value, rel=paper.tolerance)
+        assert report.feasible and report.margin >= 0  # the paper's gain, 7.963 / 4.515
+        worst = report.worst_point["states"]
+        assert abs(worst["beta2"]) < 1e-2 and abs(worst["beta3"]) < 1e-2  # the stretched arm
+        assert report.worst_point["p"]["p1"] == 1.0
+        assert report.regions[0]["name"] == "trajectory"
+        assert report.regions[0]["g_min"] < 0.7 * report.g_min
+        # the worst scan points were refined by the bounded optimiser, and it only helped
+        assert report.refined
+        for r in report.refined:
+            assert r["margin_end"] <= r["margin_start"] + 1e-12 and r["evaluations"] > 0
+            assert all(-PI <= v <= PI for k, v in r["end"]["states"].items() if k in ALL_ANGLES)
+        assert min(r["margin_end"] for r in report.refined) == pytest.approx(report.margin)
+
+
+def test_G_c_is_half_the_paper_value_over_its_box():
+    """eq. 64 from the FMU, probed at the joint states of the paper's box: g = 1 / min
+    lambda_min(J M^-1 J^T), against the robot reference; 43.994 is exactly twice it."""
+    def lam(b, p):
+        J = rr.jacobian(b, rr.DEFAULT_PARAMS)
+        return np.linalg.eigvalsh(J @ np.linalg.inv(_M(b, p)) @ J.T)[0]
+
+    expected = 1.0 / _worst_over_box(lam, PAPER_BOX)
+    report = design("app3_a4")
+    printed = load("app3_a4").paper_values["design:g_min"]
+    print(f"\napp3_a4: g_min = {report.g_min:.6g} (reference robot {expected:.6g}); paper "
+          f"{printed.value} = {printed.value / report.g_min:.5f} x ours")
+    assert report.g_min == pytest.approx(expected, rel=1e-6)
+    assert printed.verdict == "misprint"
+    assert printed.value / report.g_min == pytest.approx(2.0, rel=1e-4)
+    assert report.feasible and report.margin > 1.9  # 43.994 J^T: lambda_min about 4 >= 2
+    worst = report.worst_point
+    y = rr.pose(np.array([worst["states"][f"beta{i}"] for i in (1, 2, 3)]), rr.DEFAULT_PARAMS)
+    assert worst["y"] == pytest.approx(y, abs=1e-12)  # the outputs at the worst states
+
+
+def test_G_d_meets_eq2_for_no_gain_and_the_paper_value_is_twice_max_lambda_max_M():
+    """eq. 65: no g > 0 over the paper's box; 15.516 = 2 max lambda_max(M) over that box, the
+    reading of the [paper] entry's explanation (J M^-1 J^-1 taken as if symmetric)."""
+    report = design("app3_a5")
+    printed = load("app3_a5").paper_values["design:g_min"]
+    assert report.g_min is None and report.feasible is False and report.margin < -100
+    twice = 2.0 * -_worst_over_box(lambda b, p: -np.linalg.eigvalsh(_M(b, p))[-1], PAPER_BOX)
+    print(f"\napp3_a5: no g; margin at 15.516 = {report.margin:.4g}; 2 max lambda_max(M) over "
+          f"the box = {twice:.6g} (paper {printed.value})")
+    assert printed.verdict == "misprint" and "2 max lambda_max(M)" in printed.explanation
+    assert twice == pytest.approx(printed.value, rel=5e-5)
+    # J M^-1 J^-1 is similar to M^-1 (positive eigenvalues) but its symmetric part is not
+    b, p = np.array([0.3, -0.2618, -0.2618]), (1.0, 0.0)
+    J = rr.jacobian(b, rr.DEFAULT_PARAMS)
+    H = J @ np.linalg.inv(_M(b, p)) @ np.linalg.inv(J)
+    assert np.linalg.eigvals(H).real.min() > 0 and np.linalg.eigvalsh(H + H.T)[0] < 0
 
 
 # ----------------------------------------------------------------------- A1 ---

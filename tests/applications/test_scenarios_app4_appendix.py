@@ -91,11 +91,12 @@ def test_app4_error_ratios_near_4_and_16():
     ratios = {10: e[5] / e[10], 20: e[5] / e[20]}
     print(f"\nApp 4: max|e| = {e}")
     for a, ratio in ratios.items():
-        printed = paper[f"ratio:max:pd.e/app4_a{a}"]
+        printed = paper[f"ratio:max:pd.e/app4_a{a}"].value
         print(f"  max|e|(a=5) / max|e|(a={a}) = {ratio:.3f} (paper {printed})")
         # computed 4.00 and 16.00: the 1/a^2 of eq. 46 exactly; the paper's 4.08 and 16.69
         # are within 2 % and 4 %
         assert ratio == pytest.approx(printed, rel=0.10)
+        assert paper[f"ratio:max:pd.e/app4_a{a}"].tolerance == 0.05  # what REPORT.md holds
     assert ratios[20] == pytest.approx(ratios[10] ** 2, rel=0.05)  # max|e| ~ 1 / a^2
 
 
@@ -215,6 +216,99 @@ def test_exA3_tracks_above_and_diverges_below():
     assert rate == pytest.approx(sigma, rel=0.15)
 
 
+# ------------------------------------------- the thresholds of [stability] --
+
+def _routh_R_star(a: float) -> tuple[float, float]:
+    """The stable pocket's end and R*(a) of eq. A16 by Routh-Hurwitz: with the paper's L = 0.1,
+    H = 1, K = 1, g = R, det(sI - A) = s^3 + (1 + 10 R) s^2 + (20 R a + 10) s + 20 R a^2 is
+    Hurwitz iff (1 + 10 R)(20 R a + 10) > 20 R a^2, i.e. 200 a R^2 + (20 a + 100 - 20 a^2) R
+    + 10 > 0; its roots."""
+    low, high = np.sort(np.roots([200 * a, 20 * a + 100 - 20 * a * a, 10]).real)
+    return float(low), float(high)
+
+
+A3_NEAR = [(a, side) for a in (5, 10, 20) for side in ("above", "below")]
+APPENDIX = ["exA1", "exA1_k05", "exA2", "exA2_m05", "exA3", "exA3_unstable",
+            *(f"exA3_a{a}_{side}" for a, side in A3_NEAR)]
+
+
+@lru_cache(maxsize=None)
+def _design(name: str):
+    from fmi_pd.scenario.design_step import design_scenario
+
+    return design_scenario(SCENARIOS / f"{name}.toml")
+
+
+@pytest.mark.parametrize("name", APPENDIX)
+def test_appendix_thresholds_from_the_design(name):
+    """`fmi-pd design` computes each example's threshold: against the closed forms (A1:
+    K* = 1 for eq. A5; A2: M* = M_hat - Kp / g0 = 4/5; A3: the Routh-Hurwitz roots), beside
+    the paper's value, with the side the scenario's own parameter lies on."""
+    s, design = scenario(name), _design(name)
+    assert design.form is None and design.feasible is None  # no gain to design here
+    by_name = {t["name"]: t for t in design.thresholds}
+    example = s.stability.example
+    p = s.plant.parameters
+    if example == "A1":
+        expected, symbol = {"K*": 1.0}, "K"
+    elif example == "A2":
+        fl = s.blocks["fl"]
+        expected, symbol = {"M*": fl["M_hat"] - fl["Kp"] / fl["g0"]}, "M"
+    else:
+        pocket, star = _routh_R_star(s.blocks["pd"]["a"])
+        expected, symbol = {"R_pocket": pocket, "R*": star}, "R"
+    assert set(by_name) == set(expected)
+    for key, value in expected.items():
+        assert by_name[key]["value"] == pytest.approx(value, rel=1e-9)
+    star = by_name[f"{symbol}*"]
+    paper = s.paper_values[f"threshold:{symbol}*"]
+    assert star["paper"] == (list(paper.value) if isinstance(paper.value, tuple) else paper.value)
+    if isinstance(paper.value, tuple):  # Figure A2's band 0.102 a - 0.30 .. 0.102 a - 0.15
+        a = s.blocks["pd"]["a"]
+        assert paper.value == pytest.approx((0.102 * a - 0.30, 0.102 * a - 0.15), abs=1e-12)
+        assert paper.value[0] < star["value"] < paper.value[1]
+    else:
+        assert star["value"] == pytest.approx(paper.value, rel=paper.tolerance)
+    value = p[symbol]
+    stable = value > star["value"]
+    assert design.stability["stable"] is stable and star["scenario_value"] == value
+    print(f"\n{name}: {symbol}* = {star['value']:.6g} (paper {star['paper']}), the run's "
+          f"{symbol} = {value:g}: {'stable' if stable else 'unstable'} "
+          f"({star['distance']:+.1%})")
+    assert ("unstable" in name or "_k05" in name or "_m05" in name or "below" in name) is not stable
+
+
+@pytest.mark.parametrize("a, side", A3_NEAR)
+def test_exA3_just_inside_and_just_outside_the_boundary(a, side):
+    """At a = 5, 10, 20 the shipped R lies a few percent above (stable) or below (unstable)
+    R*(a) computed by Routh-Hurwitz, and the run shows it: bounded at the forcing's level
+    above, growing at the rate of eq. A16 below."""
+    name = f"exA3_a{a}_{side}"
+    s = scenario(name)
+    assert s.blocks["pd"]["a"] == a and s.blocks["pd"]["G"] == 1.0
+    p = s.plant.parameters
+    assert p["g"] == p["R"] and p["L"] == 0.1 and p["H"] == 1.0 and p["K"] == 1.0
+    _, star = _routh_R_star(a)
+    distance = p["R"] / star - 1.0
+    if side == "above":
+        assert 0.02 < distance < 0.08
+    else:
+        assert -0.08 < distance < -0.02
+    result = run(name)
+    assert_checks_pass(result)
+    t, e = result.result["time"], result.result["pd.e"]
+    sigma = spectral_abscissa(example_a3_matrix(a, p["R"]))
+    rate = growth_rate(t, e, s.stop_time / 2)  # once the growing mode dominates the forcing
+    print(f"\n{name}: R = {p['R']:g} = R* {distance:+.1%}; |e| envelope grows as "
+          f"exp({rate:.4f} t), eq. A16's spectral abscissa {sigma:.4f}")
+    half = t >= s.stop_time / 2
+    if side == "above":  # no growth: the second half stays within the first half's error
+        assert sigma < 0 and np.abs(e[half]).max() <= np.abs(e[~half]).max()
+    else:
+        assert sigma > 0 and rate == pytest.approx(sigma, rel=0.2)
+        assert np.abs(e[half]).max() > 3 * np.abs(e[~half]).max()
+
+
 # ---------------------------------------------------------------- Example A4 --
 
 def _mpc_metrics(name: str) -> dict[str, float]:
@@ -282,7 +376,7 @@ def test_exA6_is_eq18_with_the_smallest_gain_and_within_theorem2(a6_design):
     print(f"\nexA6 design: {a6_design.message}; rho1 = {a6_design.rho1:.4f}, "
           f"|e| <= {a6_design.e_bound:.4f}, |de| <= {a6_design.de_bound:.4f}")
     assert a6_design.feasible
-    assert a6_design.g_min == pytest.approx(s.paper_values["design:g_min"], rel=1e-6)
+    assert a6_design.g_min == pytest.approx(s.paper_values["design:g_min"].value, rel=1e-6)
     assert_checks_pass(run("exA6", bounds_of(a6_design)))
     coarse = run("exA6_t01", bounds_of(a6_design))
     assert_checks_pass(coarse)

@@ -109,3 +109,61 @@ def test_design_with_a_non_positive_a_is_refused(tmp_path, capsys):
     path = write_scenario(tmp_path, text, "app4_bad_a.toml")
     assert main(["design", str(path)]) == 2
     assert "[design] a: must be > 0" in capsys.readouterr().err
+
+
+def test_design_in_which_no_gain_meets_eq2_prints_its_json_and_exits_1(capsys):
+    """app3_a5 (G_d = g J^-1 over the paper's box of eq. 65): no g > 0 meets eq. 2."""
+    assert main(["design", str(SCENARIOS / "app3_a5.toml"), "--json"]) == 1
+    out, err = capsys.readouterr()
+    report = json.loads(out)
+    assert report["feasible"] is False and report["g_min"] is None and report["g"] == 15.516
+    assert report["margin"] < -100 and report["worst_point"]["states"]
+    assert report["refined"] and report["regions"][0]["name"] == "trajectory"
+    assert "not certified" in err and "no g satisfies eq. 2" in err
+
+
+def test_design_prints_the_appendix_thresholds(capsys):
+    assert main(["design", str(SCENARIOS / "exA3_a10_below.toml"), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    names = [t["name"] for t in report["thresholds"]]
+    assert names == ["R_pocket", "R*"]
+    star = report["thresholds"][1]
+    assert set(star) >= {"name", "value", "paper"} and star["paper"] == [0.72, 0.87]
+    assert 0.72 < star["value"] < 0.87 and report["stability"]["stable"] is False
+    assert report["feasible"] is None  # no gain designed, nothing failed
+    assert main(["design", str(SCENARIOS / "exA1.toml")]) == 0
+    assert "threshold        K* = 1 (paper: 1): stable for K > K*" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("region, message", [
+    ('J11 = [0.0, 1.0]', r"\[design.region\] J11: 'J11' is an output of Planar3Robot"),
+    ('nothing = [0.0, 1.0]', r"\[design.region\] nothing: Planar3Robot has no variable"),
+    ('beta2 = [-1.0, 1.0]\ny = [[0.0, 1.0], [0.0, 1.0], [0.0, 1.0]]',
+     r"\[design.region\] y: the region names states \(beta2\)"),
+])
+def test_design_region_names_are_checked_against_the_fmu(tmp_path, capsys, region, message):
+    text = (SCENARIOS / "app3_a4.toml").read_text()
+    start = text.index("[design.region]")
+    end = text.index("[design.regions.trajectory]")
+    text = text[:start] + "[design.region]\n" + region + "\n\n" + text[end:]
+    path = write_scenario(tmp_path, text, "app3_bad_region.toml")
+    assert main(["design", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err) and "app3_bad_region.toml" in err, err
+    assert err.count("\n") == 1
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ("[0.01, 0.1]", "[0.01, -0.1]", r"jacobian_increment: must be a number > 0 or 2"),
+    ("jacobian_increment = [0.01, 0.1]", "", r"jacobian_increment: missing"),
+    ('jacobian_method = "finite-difference"', "", r"jacobian_increment: only for jacobian_method"),
+    ('jacobian_method = "finite-difference"', 'jacobian_method = "secant"',
+     r"jacobian_method: must be 'directional' or"),
+])
+def test_finite_difference_jacobian_keys_are_checked(tmp_path, capsys, old, new, message):
+    text = (SCENARIOS / "app1_bjt_v0_1.toml").read_text()
+    assert old in text
+    path = write_scenario(tmp_path, text.replace(old, new, 1), "app1_bad.toml")
+    assert main(["simulate", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err) and err.count("\n") == 1, err

@@ -144,3 +144,39 @@ def test_bad_structure_and_gain_shape_name_the_field():
         check_positivity(app4_plant(), np.eye(1), structure="exact")
     with pytest.raises(InputError, match=r"^G: shape \(2, 2\)"):
         check_positivity(app4_plant(), np.eye(2))
+
+
+def test_region_variables_are_sampled_and_refined_within_their_bounds():
+    """A region variable (here the mass M of F = 1 / M, not in the vertex box) is passed to
+    the plant after the box parameters; the scan's worst points are refined by L-BFGS-B
+    within the bounds, and each refinement is reported with the eigenvalue before and after."""
+    def F(t, y, dy, p):
+        return (1.0 / p[:, 1])[:, None, None] * (1.0 + 0.1 * np.cos(y[:, 0]))[:, None, None]
+
+    plant = plant_from_callables(F, zero_f, 1, 1, box=parameter_box({"K": (0.5, 3.5)}),
+                                 vectorized=True)
+    plant.variables = ("M",)
+    region = state_region(1, y=(-3.0, 3.0), variables={"M": (0.5, 1.5)})
+    assert region.variables == ("M",) and region.coordinates == ("y1", "dy1")
+    design = synthesize_gain(plant, identity_form(1), region, n_samples=64)
+    # min of 2 (1 + 0.1 cos y) / M: M = 1.5 and y = +-3 (cos 3 = -0.99), g_min = 1.5 / 0.901
+    assert design.g_min == pytest.approx(1.5 / (1.0 + 0.1 * np.cos(3.0)), rel=1e-9)
+    assert design.worst_point.variables == {"M": 1.5}
+    check = design.check()
+    assert check.refinements and all(r.kind == "min" for r in check.refinements)
+    for r in check.refinements:
+        assert r.value_end <= r.value_start + 1e-12  # the optimiser only improves
+        assert 0.5 <= r.end.variables["M"] <= 1.5 and -3.0 <= r.end.y[0] <= 3.0
+        assert r.evaluations > 0
+    assert min(r.value_end for r in check.refinements) == pytest.approx(check.lambda_min)
+    # a region variable the plant does not take is refused, naming it
+    plant.variables = ()
+    with pytest.raises(InputError, match=r"region: variables \['M'\].*takes none"):
+        synthesize_gain(plant, identity_form(1), region)
+
+
+def test_region_coordinates_are_named():
+    region = state_region(1, y=[(0.0, 1.0)], dy=[(2.0, 2.0)], coordinates=("q", "dq"))
+    assert region.box.names == ("t", "q", "dq")
+    with pytest.raises(InputError, match="a variable repeats a coordinate"):
+        state_region(1, variables={"y1": (0.0, 1.0)})

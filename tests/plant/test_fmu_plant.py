@@ -223,3 +223,48 @@ def test_fmi3_time_varying_probe_matches_the_fmi2_build(plant_fmus_by_version):
         np.testing.assert_allclose(f3, f2, rtol=1e-12)
     for plant in plants:
         plant.close()
+
+
+# ------------------------------------------ points at the states, sampled parameters --
+
+def test_workspace_probe_at_the_states(plant_fmus):
+    """at_states: (y, dy) of a point are the joint states, set directly (no Newton, no
+    branch of the inverse kinematics to pick): F = J M^-1 of the pose outputs there, the
+    outputs are the pose of those joints, and the start states are the FMU's."""
+    J_NAMES = tuple(f"J{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3))
+    table = {"fmu": "Planar3Robot", "u": ["u1", "u2", "u3"], "y": ["y1", "y2", "y3"],
+             "dy": ["dy1", "dy2", "dy3"], "uncertain": {"p1": [0.0, 1.0], "p2": [0.0, 0.1]}}
+    plant = fmu_plant(plant_fmus["Planar3Robot"], mapping_from_table(table), at_states=True)
+    assert plant.state_names == ("beta1", "beta2", "beta3", "dbeta1", "dbeta2", "dbeta3")
+    np.testing.assert_allclose(plant.start_states(), [np.pi / 3, -np.pi / 2, -np.pi / 4, 0, 0, 0])
+    rng = np.random.default_rng(11)
+    for p in plant.box.vertices():
+        params = {**DEFAULT_PARAMS, "p1": p[0], "p2": p[1]}
+        # both elbow branches: the pose alone would not tell them apart
+        for beta in (rng.uniform(-3, 3, 3), np.array([0.4, 1.1, -0.3]), np.array([0.4, -1.1, 0.3])):
+            dbeta = rng.uniform(-1, 1, 3)
+            J = jacobian(beta, params)
+            F = plant.F(0.0, beta, dbeta, p)
+            assert F == pytest.approx(J @ np.linalg.inv(inertia_matrix(beta, params)),
+                                      rel=1e-7, abs=1e-9)
+            outputs = plant.outputs_at(0.0, beta, dbeta, p, ("y1", "y2", "y3", *J_NAMES))
+            assert outputs[:3] == pytest.approx(pose(beta, params), rel=1e-12, abs=1e-12)
+            assert outputs[3:].reshape(3, 3) == pytest.approx(J, rel=1e-10, abs=1e-12)
+    plant.close()
+
+
+def test_parameters_sampled_as_variables_of_the_points(plant_fmus):
+    """variables: parameters outside the box whose values follow the box's in p."""
+    mapping = mapping_from_table({"fmu": "AGV", "u": ["u"], "y": ["y"], "dy": ["dy"],
+                                  "uncertain": {"K": [0.5, 3.5]}})
+    plant = fmu_plant(plant_fmus["AGV"], mapping, variables=("M",))
+    for K, M in ((0.5, 0.7), (2.0, 1.3), (3.5, 0.9)):
+        y, dy = np.array([0.3]), np.array([-0.4])
+        assert plant.F(0.0, y, dy, np.array([K, M]))[0, 0] == pytest.approx(1 / M, rel=1e-9)
+        f = plant.f(0.0, y, dy, np.zeros(0), np.array([K, M]))
+        assert f[0] == pytest.approx((-K * -0.4 - M * 5.0 * math.sin(0.3)) / M, rel=1e-12)
+    plant.close()
+    with pytest.raises(InputError, match="'y' is not a parameter of AGV"):
+        fmu_plant(plant_fmus["AGV"], mapping, variables=("y",))
+    with pytest.raises(InputError, match="'K' is in the box"):
+        fmu_plant(plant_fmus["AGV"], mapping, variables=("K",))

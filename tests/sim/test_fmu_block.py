@@ -179,3 +179,45 @@ def test_fmu_block_reads_fmi3_ports(plant_fmus_by_version):
     assert block.state_names == ("y", "dy") and block.feedthrough_inputs() == frozenset()
     assert isinstance(block.binary, FMU3Binary)
     block.close()
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_finite_difference_jacobian_is_eq56_and_restores_the_inputs(plant_fmus_by_version, version):
+    """jacobian_method "finite-difference": central differences in the inputs with the stated
+    increments (eq. 56), from the FMU's own outputs at w +- h; the inputs, and so the block's
+    other outputs, are those of the loop again afterwards."""
+    fmu = plant_fmus_by_version[version]["AGV"]
+    steps = (0.3, 0.05)
+    loop = Loop(step=1e-2)
+    loop.add("plant", FMUBlock(fmu, "ME", start={"M": 2.0, "K": 3.0}, outputs=["y", "dy", "der(dy)"],
+                               jacobian=(["der(dy)"], ["u", "d"]),
+                               jacobian_method="finite-difference", jacobian_increment=steps))
+    loop.add("u", Expression(lambda t: [math.sin(3 * t), 0.5 * math.cos(t)], ["u", "d"]))
+    loop.connect(["u.u", "u.d"], ["plant.u", "plant.d"])
+    with loop:
+        result = loop.run(1.0)
+    # der(dy) = (u + d - K dy - M g0 sin y) / M is affine in u and d: the differences are exact
+    np.testing.assert_allclose(result["plant.J11"], 0.5, rtol=1e-9)
+    np.testing.assert_allclose(result["plant.J12"], 0.5, rtol=1e-9)
+    u, d = np.sin(3 * result["time"]), 0.5 * np.cos(result["time"])
+    y, dy = result["plant.y"], result["plant.dy"]
+    expected = (u + d - 3.0 * dy - 2.0 * 5.0 * np.sin(y)) / 2.0
+    np.testing.assert_allclose(result["plant.der(dy)"], expected, rtol=1e-9, atol=1e-12)
+
+
+def test_finite_difference_jacobian_of_a_nonlinear_output_uses_the_increments(plant_fmus):
+    """A curved output (c1 of BJTBias, exp(v1 / vT)): the block's J11 is the central
+    difference with its increment, not the derivative."""
+    fmu = plant_fmus["BJTBias"]
+    values = {}
+    for method, increment in (("finite-difference", 0.01), ("directional", None)):
+        loop = Loop(step=1e-2)
+        loop.add("bjt", FMUBlock(fmu, "ME", outputs=["c1"], jacobian=(["c1"], ["v1"]),
+                                 jacobian_method=method, jacobian_increment=increment))
+        loop.add("v", Expression(lambda t: 0.6 + 0.0 * t, ["v"]))
+        loop.connect("v.v", "bjt.v1")
+        with loop:
+            values[method] = loop.run(0.02)["bjt.J11"][-1]
+    vT = 300.0 / 11600.0
+    assert values["finite-difference"] / values["directional"] == pytest.approx(
+        math.sinh(0.01 / vT) / (0.01 / vT), rel=1e-6)  # the exp part dominates at v1 = 0.6

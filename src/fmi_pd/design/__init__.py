@@ -40,6 +40,7 @@ from fmi_pd.design.positivity import (
     OperatingPoint,
     PositivityError,
     PositivityResult,
+    Refinement,
     StateRegion,
     check_positivity,
     state_region,
@@ -75,7 +76,8 @@ __all__ = [
     # plant (eq. 1)
     "Plant", "CallablePlant", "plant_from_callables",
     # positivity (eq. 2)
-    "StateRegion", "state_region", "OperatingPoint", "PositivityResult", "PositivityError",
+    "StateRegion", "state_region", "OperatingPoint", "Refinement", "PositivityResult",
+    "PositivityError",
     "check_positivity",
     # synthesis (Remark 6)
     "GainForm", "GainDesign", "identity_form", "diagonal_form", "jacobian_transpose_form",

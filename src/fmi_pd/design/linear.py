@@ -3,9 +3,12 @@
 * :func:`spectral_abscissa`, :func:`closed_loop_eigenvalues`, :func:`linearize`,
   :func:`companion`: eigenvalues of closed-loop matrices and Jacobian linearisation;
 * :func:`stability_intervals`: where a one-parameter family of matrices is stable (the
-  boundaries are zeros of the spectral abscissa, located by Brent's method);
+  boundaries are zeros of the spectral abscissa, located by Brent's method), and
+  :func:`thresholds`, its boundaries as named :class:`Threshold` values;
 * the matrices of Examples A1 (eqs. A4/A5), A2 (eq. A8 linearised at ``r = 0``) and A3
-  (eq. A16), and :func:`a3_boundary`, the stability boundary ``R(a)`` of Example A3.
+  (eq. A16), with the paper's values as defaults and every other value of the plant and
+  controller as a keyword, and :func:`a3_boundary`, the stability boundary ``R(a)`` of
+  Example A3.
 
 Example
 -------
@@ -16,6 +19,7 @@ Example
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import optimize
@@ -29,6 +33,8 @@ __all__ = [
     "companion",
     "linearize",
     "stability_intervals",
+    "Threshold",
+    "thresholds",
     "example_a1_matrix",
     "example_a2_vector_field",
     "example_a2_matrix",
@@ -103,43 +109,99 @@ def stability_intervals(
     ]
 
 
-def example_a1_matrix(
-    K: float, K_hat: float = 2.0, Kp: float = 2.0, Kd: float = 2.0, Ki: float = 2.0
-) -> np.ndarray:
-    """Error dynamics of Example A1 (eq. A4): ``e''' + (Kd + K - K_hat) e'' + Kp e' + Ki e``.
+@dataclass(frozen=True)
+class Threshold:
+    """A stability boundary of a one-parameter family of matrices (:func:`thresholds`).
 
-    With the paper's ``K_hat = Kp = Kd = Ki = 2`` this is eq. A5,
-    ``e''' + K e'' + 2 e' + 2 e``.
+    Attributes
+    ----------
+    name : str
+        ``"K*"`` where the family turns stable above it, ``"K_pocket"`` where a stable
+        interval below it ends (for the symbol ``K``; numbered when there are several).
+    value : float
+    stable : str
+        The stability condition next to the boundary, e.g. ``"K > K*"``.
     """
-    return companion([Kd + K - K_hat, Kp, Ki])
+
+    name: str
+    value: float
+    stable: str
 
 
-def example_a2_vector_field(M: float, r: float = 0.0) -> Callable[[np.ndarray], np.ndarray]:
+def thresholds(matrix_of: Callable[[float], np.ndarray], symbol: str, lo: float, hi: float,
+               n: int = 400) -> list[Threshold]:
+    """The boundaries of :func:`stability_intervals` on ``[lo, hi]``, named after `symbol`.
+
+    Examples
+    --------
+    >>> [(t.name, round(t.value, 9), t.stable) for t in thresholds(example_a1_matrix, "K", 0, 4)]
+    [('K*', 1.0, 'K > K*')]
+    """
+    intervals = stability_intervals(matrix_of, lo, hi, n)
+    cuts = [(left[1], right[2]) for left, right in zip(intervals, intervals[1:])
+            if left[2] != right[2]]
+    rising = [c for c, stable_above in cuts if stable_above]
+    falling = [c for c, stable_above in cuts if not stable_above]
+    out = []
+    for values, suffix, relation in ((falling, "_pocket", "<"), (rising, "*", ">")):
+        for k, value in enumerate(values):
+            name = f"{symbol}{suffix}{k + 1 if len(values) > 1 else ''}"
+            out.append(Threshold(name, float(value), f"{symbol} {relation} {name}"))
+    return sorted(out, key=lambda t: t.value)
+
+
+def example_a1_matrix(
+    K: float, K_hat: float = 2.0, Kp: float = 2.0, Kd: float = 2.0, Ki: float = 2.0,
+    M: float = 1.0,
+) -> np.ndarray:
+    """Error dynamics of Example A1 (eq. A4): ``M e''' + (Kd + K - K_hat) e'' + Kp e' + Ki e``.
+
+    The AGV ``M y'' + K y' = u + d`` under the law A3 (``M = 1`` in the paper). With the
+    paper's ``K_hat = Kp = Kd = Ki = 2`` this is eq. A5, ``e''' + K e'' + 2 e' + 2 e``.
+    """
+    return companion([(Kd + K - K_hat) / M, Kp / M, Ki / M])
+
+
+def example_a2_vector_field(
+    M: float, r: float = 0.0, *, M_hat: float = 1.0, Kp: float = 1.0, Kd: float = 1.0,
+    g0: float = 5.0, K: float = 1.0,
+) -> Callable[[np.ndarray], np.ndarray]:
     """Unforced error dynamics of Example A2 (eq. A8) for a constant reference ``r``.
 
-    ``M e'' + 2 e' + e = (M - 1) 5 sin(r - e)`` (``d = 0``, ``dr = ddr = 0``), as
-    ``x = [e, de] -> dx/dt``.
+    The AGV ``M y'' + K y' + M g0 sin(y) = u`` under the law A7,
+    ``u = M_hat g0 sin(y) + Kp e + Kd e'``: ``M e'' + (K + Kd) e' + Kp e =
+    (M - M_hat) g0 sin(r - e)`` (``d = 0``, ``dr = ddr = 0``), as ``x = [e, de] -> dx/dt``.
+    With the paper's values (``M_hat = Kp = Kd = K = 1``, ``g0 = 5``) this is eq. A8.
     """
 
     def field(x: np.ndarray) -> np.ndarray:
         e, de = x
-        return np.array([de, ((M - 1.0) * 5.0 * np.sin(r - e) - 2.0 * de - e) / M])
+        return np.array([de, ((M - M_hat) * g0 * np.sin(r - e) - (K + Kd) * de - Kp * e) / M])
 
     return field
 
 
-def example_a2_matrix(M: float) -> np.ndarray:
-    """Eq. A8 linearised at ``r = 0``, ``e = de = 0`` (numerical Jacobian)."""
-    return linearize(example_a2_vector_field(M), [0.0, 0.0])
+def example_a2_matrix(M: float, **values: float) -> np.ndarray:
+    """Eq. A8 linearised at ``r = 0``, ``e = de = 0`` (numerical Jacobian); `values` as for
+    :func:`example_a2_vector_field`."""
+    return linearize(example_a2_vector_field(M, **values), [0.0, 0.0])
 
 
-def example_a3_matrix(a: float, R: float) -> np.ndarray:
-    """The matrix ``A`` of eq. A16 (DC-motor actuator, ``x = [e, de, u]``)."""
+def example_a3_matrix(a: float, R: float, *, L: float = 0.1, H: float = 1.0, K: float = 1.0,
+                      g: float | None = None) -> np.ndarray:
+    """The matrix ``A`` of eq. A16 (DC-motor actuator, ``x = [e, de, u]``).
+
+    The AGV ``y'' + K y' = u + d`` driven by ``u' = -(R/L) u - (H^2/L) y' + (H g/L) v``
+    (eq. A10) under the law A13 with ``Kp = 2 a^2``, ``Kd = 2 a``; the amplifier gain is
+    ``g = R`` unless given (eq. A11), and the paper's ``L = 0.1``, ``H = 1``, ``K = 1`` give
+    eq. A16.
+    """
     a = check_a(a)
+    g = R if g is None else g
     return np.array([
         [0.0, 1.0, 0.0],
-        [0.0, -1.0, -1.0],
-        [10.0 * R * 2.0 * a * a, 10.0 * (R * 2.0 * a - R + 1.0), -10.0 * R],
+        [0.0, -K, -1.0],
+        [H * g / L * 2.0 * a * a, (H * H + H * g * (2.0 * a - 1.0)) / L, -R / L],
     ])
 
 

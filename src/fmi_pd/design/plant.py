@@ -46,6 +46,10 @@ class Plant(abc.ABC):
     Subclasses set ``m``, ``r``, ``box`` (the uncertain parameters ``p``), ``disturbance``
     (the box ``D`` of ``d``; empty if there is none) and ``name``, and implement :meth:`F` and
     :meth:`f`. They may override :meth:`F_many` and :meth:`f_many` with faster batched code.
+
+    A plant may also take further named ``variables`` that a design region samples
+    (:class:`~fmi_pd.design.positivity.StateRegion`): their values follow the box
+    parameters in ``p``.
     """
 
     m: int
@@ -53,6 +57,7 @@ class Plant(abc.ABC):
     box: ParameterBox
     disturbance: ParameterBox
     name: str
+    variables: tuple[str, ...] = ()
 
     @abc.abstractmethod
     def F(self, t: float, y: np.ndarray, dy: np.ndarray, p: np.ndarray) -> np.ndarray:

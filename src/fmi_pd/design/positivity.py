@@ -2,11 +2,14 @@
 
 :func:`check_positivity` evaluates ``lambda_min(F G + G^T F^T)`` over the vertices of the
 parameter box (Lemmas 2-4) times samples of a state region, refines the worst sample by local
-optimisation (scipy.optimize, L-BFGS-B) and returns a :class:`PositivityResult`:
+optimisation (scipy.optimize, L-BFGS-B, within the bounds of the region and box) and returns a
+:class:`PositivityResult`:
 
 * ``lambda_min``: the smallest ``lambda_min(F G + G^T F^T)`` found (the raw eigenvalue);
 * ``margin = lambda_min - 2``: eq. 2 holds iff ``margin >= 0``;
 * ``worst_point``: where the smallest eigenvalue was found;
+* ``refinements``: the worst scan points that were refined, and how far the refinement moved
+  the eigenvalue (:class:`Refinement`);
 * ``guarantee``: ``"vertex"`` when the caller declares the structure of Lemmas 2-4
   (``structure="vertex"``: ``F G`` is a ratio of multi-affine functions of the box variables,
   possibly after the substitutions of Lemma 3 or 4) and ``F G`` depends on nothing else, so the
@@ -28,7 +31,7 @@ Example
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Union
 
@@ -43,6 +46,7 @@ __all__ = [
     "StateRegion",
     "state_region",
     "OperatingPoint",
+    "Refinement",
     "PositivityResult",
     "PositivityError",
     "check_positivity",
@@ -67,24 +71,51 @@ class PositivityError(InputError):
 
 @dataclass(frozen=True, eq=False)
 class StateRegion:
-    """Where ``(t, y, dy)`` range for the positivity check (use :func:`state_region`).
+    """Where the points of the positivity check range (use :func:`state_region`).
+
+    A point is ``t``, the ``2 m`` coordinates the plant takes as ``(y, dy)`` (the outputs of
+    eq. 1; a plant may define its points otherwise, e.g. an FMU probed at its states), and
+    optionally further named variables (:attr:`variables`) that the plant receives after the
+    box parameters, in ``p`` (e.g. parameters of an FMU that the region samples instead of
+    the vertex enumeration of Lemma 2).
 
     Attributes
     ----------
     box : ParameterBox
-        Fields ``t, y1..ym, dy1..dym``; a field with ``min == max`` is held fixed.
+        Fields ``t``, the ``2 m`` coordinates, then the variables; a field with
+        ``min == max`` is held fixed.
+    m : int
+        Number of outputs.
     """
 
     box: ParameterBox
+    m: int
+
+    def __post_init__(self) -> None:
+        if self.box.mu < 1 + 2 * self.m or self.box.names[0] != "t":
+            raise InputError(f"region: fields {list(self.box.names)} are not t and 2 m = "
+                             f"{2 * self.m} coordinates")
 
     @property
-    def m(self) -> int:
-        return (self.box.mu - 1) // 2
+    def coordinates(self) -> tuple[str, ...]:
+        """The names of the ``2 m`` coordinates (``y1..ym, dy1..dym`` by default)."""
+        return self.box.names[1 : 1 + 2 * self.m]
+
+    @property
+    def variables(self) -> tuple[str, ...]:
+        """The further named variables, passed to the plant after the box parameters."""
+        return self.box.names[1 + 2 * self.m :]
 
     def split(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Split points ``s (N, 1 + 2m)`` into ``t (N,)``, ``y (N, m)``, ``dy (N, m)``."""
+        """Split points ``s (N, 1 + 2m + k)`` into ``t (N,)``, ``y (N, m)``, ``dy (N, m)``."""
         m = self.m
-        return s[:, 0], s[:, 1 : 1 + m], s[:, 1 + m :]
+        return s[:, 0], s[:, 1 : 1 + m], s[:, 1 + m : 1 + 2 * m]
+
+    def with_variables(self, p: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """The plant's ``p`` at points ``s``: the box parameters, then the variables."""
+        if not self.variables:
+            return p
+        return np.concatenate([p, s[:, 1 + 2 * self.m :]], axis=1)
 
 
 def state_region(
@@ -92,6 +123,8 @@ def state_region(
     t: tuple[float, float] | float = 0.0,
     y: Sequence[tuple[float, float]] | tuple[float, float] | None = None,
     dy: Sequence[tuple[float, float]] | tuple[float, float] | None = None,
+    variables: Mapping[str, tuple[float, float] | float] | None = None,
+    coordinates: Sequence[str] | None = None,
 ) -> StateRegion:
     """A :class:`StateRegion` of time and state ranges.
 
@@ -103,6 +136,10 @@ def state_region(
         Time, or the interval ``[0, t_f]`` of eq. 1.
     y, dy : sequence of (min, max), or one (min, max) for every component, optional
         Ranges of ``y`` and ``dy``; ``None`` holds them at 0.
+    variables : mapping of str to (min, max) or float, optional
+        Further variables of the point, given to the plant after the box parameters.
+    coordinates : sequence of str, optional
+        Names of the ``2 m`` coordinates (default ``y1..ym, dy1..dym``), for reports.
 
     Examples
     --------
@@ -111,38 +148,80 @@ def state_region(
     ('t', 'y1', 'y2')
     """
 
-    def ranges(spec, prefix: str) -> dict[str, tuple[float, float]]:
+    def ranges(spec) -> list[tuple[float, float]]:
         if spec is None:
             spec = [(0.0, 0.0)] * m
         elif np.ndim(spec) == 1:
             spec = [tuple(spec)] * m
+        return [tuple(rng) for rng in spec]
+
+    y_ranges, dy_ranges = ranges(y), ranges(dy)
+    for spec, prefix in ((y_ranges, "y"), (dy_ranges, "dy")):
         if len(spec) != m:
             raise InputError(f"{prefix}: {len(spec)} ranges given for m = {m} outputs")
-        return {f"{prefix}{i + 1}": tuple(rng) for i, rng in enumerate(spec)}
-
+    names = list(coordinates) if coordinates is not None else (
+        [f"y{i + 1}" for i in range(m)] + [f"dy{i + 1}" for i in range(m)])
+    if len(names) != 2 * m:
+        raise InputError(f"coordinates: {len(names)} names for 2 m = {2 * m} coordinates")
     t_range = (float(t), float(t)) if np.isscalar(t) else tuple(t)
-    return StateRegion(
-        parameter_box({"t": t_range, **ranges(y, "y"), **ranges(dy, "dy")})
-    )
+    fields = {"t": t_range, **dict(zip(names, y_ranges + dy_ranges)), **dict(variables or {})}
+    if len(fields) != 1 + 2 * m + len(variables or {}):
+        raise InputError(f"region: a variable repeats a coordinate: {sorted(variables or {})}")
+    return StateRegion(parameter_box(fields), int(m))
 
 
 @dataclass(frozen=True)
 class OperatingPoint:
-    """A point ``(t, y, dy, p)`` where a condition was evaluated."""
+    """A point ``(t, y, dy, p)`` where a condition was evaluated (``variables``: the
+    region's further variables there, see :class:`StateRegion`)."""
 
     t: float
     y: np.ndarray
     dy: np.ndarray
     p: dict[str, float]
+    variables: dict[str, float] = field(default_factory=dict)
+    coordinates: tuple[str, ...] = ()  # names of (y, dy) when they are not the outputs
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready dictionary."""
-        return {"t": self.t, "y": self.y.tolist(), "dy": self.dy.tolist(), "p": dict(self.p)}
+        out = {"t": self.t, "y": self.y.tolist(), "dy": self.dy.tolist(), "p": dict(self.p)}
+        if self.variables:
+            out["variables"] = dict(self.variables)
+        return out
 
     def __str__(self) -> str:
         fmt = lambda v: "[" + ", ".join(f"{x:.6g}" for x in v) + "]"  # noqa: E731
-        p = ", ".join(f"{k}={v:.6g}" for k, v in self.p.items())
+        p = ", ".join(f"{k}={v:.6g}" for k, v in {**self.p, **self.variables}.items())
+        if self.coordinates:
+            at = ", ".join(f"{k}={v:.6g}" for k, v in zip(self.coordinates,
+                                                          [*self.y, *self.dy]))
+            return f"t={self.t:.6g}, {at}, p={{{p}}}"
         return f"t={self.t:.6g}, y={fmt(self.y)}, dy={fmt(self.dy)}, p={{{p}}}"
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """A worst point of the scan refined by bounded local optimisation (L-BFGS-B).
+
+    Attributes
+    ----------
+    kind : {"min", "max"}
+        Whether ``lambda_min`` was minimised or ``lambda_max`` maximised.
+    start, end : OperatingPoint
+        The scan point and where the optimiser ended (within the region's and box's bounds).
+    value_start, value_end : float
+        The eigenvalue at both: ``value_end - value_start`` is how far the refinement moved
+        the margin of eq. 2.
+    evaluations : int
+        Function evaluations of the optimiser.
+    """
+
+    kind: str
+    start: OperatingPoint
+    end: OperatingPoint
+    value_start: float
+    value_end: float
+    evaluations: int
 
 
 @dataclass(frozen=True)
@@ -167,6 +246,8 @@ class PositivityResult:
         Number of points in the scan (local optimisation adds ``n_refine_evaluations``).
     n_refine_evaluations : int
         Function evaluations spent by the local refinement (0 when not refined).
+    refinements : tuple of Refinement
+        The worst scan points that were refined, each with the eigenvalue before and after.
     """
 
     lambda_min: float
@@ -176,6 +257,7 @@ class PositivityResult:
     guarantee: Structure
     n_points: int
     n_refine_evaluations: int = 0
+    refinements: tuple[Refinement, ...] = ()
 
     def require(self) -> PositivityResult:
         """Return ``self``, or raise :class:`PositivityError` if eq. 2 fails."""
@@ -204,11 +286,12 @@ def gain_many(G: GainLike, t: np.ndarray, y: np.ndarray, dy: np.ndarray) -> np.n
 class _Scan:
     """Points of a scan and the extreme eigenvalues of ``S = F G + G^T F^T`` there."""
 
-    s: np.ndarray  # (N, 1 + 2m) states [t, y, dy]
+    s: np.ndarray  # (N, 1 + 2m + k) region points [t, y, dy, variables]
     p: np.ndarray  # (N, mu)
     lam_min: np.ndarray
     lam_max: np.ndarray
     n_refine_evaluations: int = field(default=0)
+    refinements: list[Refinement] = field(default_factory=list)
 
 
 class _Evaluator:
@@ -225,6 +308,12 @@ class _Evaluator:
             raise InputError(
                 f"region: has {self.region.m} outputs but the plant has m = {plant.m}"
             )
+        accepted = tuple(getattr(plant, "variables", ()))
+        if self.region.variables != accepted:
+            raise InputError(
+                f"region: variables {list(self.region.variables)}, but the plant "
+                f"{plant.name!r} takes {list(accepted) or 'none'} after its box parameters"
+            )
         self.sfree = np.flatnonzero(self.region.box.free)
         self.pfree = (
             np.flatnonzero(plant.box.free) if structure == "sampled" else np.zeros(0, int)
@@ -237,7 +326,7 @@ class _Evaluator:
     def eigs(self, s: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Eigenvalues (ascending) of ``F G + G^T F^T`` at ``N`` points, shape ``(N, m)``."""
         t, y, dy = self.region.split(s)
-        F = self.plant.F_many(t, y, dy, p)
+        F = self.plant.F_many(t, y, dy, self.region.with_variables(p, s))
         G = gain_many(self.G, t, y, dy)
         if G.shape[1:] != (self.plant.r, self.plant.m):
             raise InputError(
@@ -313,13 +402,24 @@ class _Evaluator:
         for i in order[: max(1, n_starts)]:
             s, p, value, nfev = self.refine(scan.s[i], scan.p[i], sign)
             scan.n_refine_evaluations += nfev
-            if value is not None and sign * value < sign * best[0]:
+            if value is None:
+                continue
+            scan.refinements.append(Refinement(
+                "min" if sign > 0 else "max", self.point(scan.s[i], scan.p[i]),
+                self.point(s, p), float(values[i]), float(value), nfev))
+            if sign * value < sign * best[0]:
                 best = (value, s, p)
         return best
 
     def point(self, s: np.ndarray, p: np.ndarray) -> OperatingPoint:
         t, y, dy = self.region.split(s[None, :])
-        return OperatingPoint(float(t[0]), y[0].copy(), dy[0].copy(), self.plant.box.as_dict(p))
+        region = self.region
+        variables = {n: float(v) for n, v in zip(region.variables, s[1 + 2 * region.m :])}
+        m = region.m
+        default = tuple([f"y{i + 1}" for i in range(m)] + [f"dy{i + 1}" for i in range(m)])
+        names = () if region.coordinates == default else region.coordinates
+        return OperatingPoint(float(t[0]), y[0].copy(), dy[0].copy(),
+                              self.plant.box.as_dict(p), variables, names)
 
 
 def check_positivity(
@@ -372,4 +472,5 @@ def check_positivity(
         guarantee=ev.guarantee,
         n_points=len(scan.s),
         n_refine_evaluations=scan.n_refine_evaluations,
+        refinements=tuple(scan.refinements),
     )

@@ -44,6 +44,7 @@ from fmi_pd.design.plant import Plant
 from fmi_pd.design.positivity import (
     OperatingPoint,
     PositivityResult,
+    Refinement,
     StateRegion,
     Structure,
     _Evaluator,
@@ -262,6 +263,8 @@ class GainDesign:
         As in :class:`~fmi_pd.design.positivity.PositivityResult`.
     n_points : int
         Points of the scan.
+    refinements : tuple of Refinement
+        The worst scan points refined by bounded local optimisation, before and after.
     """
 
     form: GainForm
@@ -273,6 +276,7 @@ class GainDesign:
     argmax_point: OperatingPoint
     guarantee: Structure
     n_points: int
+    refinements: tuple[Refinement, ...]
     _plant: Plant = field(repr=False)
     _region: StateRegion | None = field(repr=False)
     _settings: dict = field(repr=False)
@@ -354,6 +358,7 @@ def synthesize_gain(
         argmax_point=ev.point(s_hi, p_hi),
         guarantee=ev.guarantee,
         n_points=len(scan.s),
+        refinements=tuple(scan.refinements),
         _plant=plant,
         _region=region,
         _settings=settings,

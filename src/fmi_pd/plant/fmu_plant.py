@@ -7,8 +7,16 @@ of ``ddy`` along ``u_j`` where the FMU provides directional derivatives, else ``
 ``u = e_j`` minus ``f``. Both are exact for input-affine plants; the first probe checks that
 ``ddy`` is affine in ``u`` and warns when it is not.
 
+Points at the states (``at_states=True``): the point's ``(y, dy)`` are then the FMU's
+continuous states, the first and second half of the state vector in the FMU's order, set
+directly; ``F`` and ``f`` are still those of the mapped outputs at those states. This is how a
+design region over states is probed (the paper's joint box of eqs. 64-65 for workspace laws
+whose outputs are the pose: the pose does not determine the joints, the joints determine
+the pose).
+
 Parameters are fixed in FMI 2.0: each distinct ``p`` gets its own instance (reset and
-re-initialised when the pool of instances is full).
+re-initialised when the pool of instances is full). ``p`` holds the box parameters, then the
+values of the plant's ``variables``: further parameters that a design region samples.
 
 The FMU is opened and initialized through :mod:`fmi_pd.fmi`'s session functions, one code
 path for FMI 2.0 and 3.0. The design evaluates ``F`` and ``f`` at hundreds of thousands of points, each a
@@ -112,9 +120,12 @@ class _Instance:
         plant, fmu = self.plant, self.fmu
         if self._initialised:
             fmu.reset()
-        values = {**plant.mapping.parameters, **dict(zip(plant.box.names, p))}
-        initialize(fmu, 0.0, {name: values[name] for name in plant._parameter_names})
+        values = {**plant.mapping.parameters,
+                  **dict(zip((*plant.box.names, *plant.variables), p))}
+        initialize(fmu, 0.0, {name: values[name] for name in plant._parameter_names
+                              if name in values})
         self.x_array[:] = fmu.get_continuous_states()  # Newton starts from the start states
+        self.start = self.x_array.copy()
         self.map_at, self.context_key = None, None  # new parameters: nothing computed holds
         self.context += 1
         self._initialised = True
@@ -148,15 +159,33 @@ class FMUPlant(Plant):
 
     def __init__(self, fmu: str | Path, mapping: PlantMapping,
                  disturbance: ParameterBox | None = None,
-                 compensation: tuple[str, ...] = ()) -> None:
+                 compensation: tuple[str, ...] = (), *, at_states: bool = False,
+                 variables: Sequence[str] = ()) -> None:
         self._instances: OrderedDict[tuple[float, ...], _Instance] = OrderedDict()
         read_archive(fmu).require_binary("ModelExchange")
         self.binary: FMUBinaryBase = load_binary(fmu)  # unzipped once, for every instance
         try:
             self._describe(fmu, mapping, disturbance, tuple(compensation))
+            self._take_points(bool(at_states), tuple(variables))
         except BaseException:
             self.binary.close()
             raise
+
+    def _take_points(self, at_states: bool, variables: tuple[str, ...]) -> None:
+        """How points are set: at the states or the outputs; which parameters follow ``p``."""
+        self.at_states = at_states
+        by_name = {v.name: v for v in self.md.modelVariables}
+        for name in variables:
+            variable = by_name.get(name)
+            if variable is None or variable.causality != "parameter":
+                raise InputError(f"{self.mapping.where}: {name!r} is not a parameter of "
+                                 f"{self.name}: it cannot be a variable of the plant's points")
+            if name in self.box.names:
+                raise InputError(f"{self.mapping.where} uncertain: {name!r} is in the box; it "
+                                 f"cannot also be a sampled variable")
+        self.variables = variables
+        self._parameter_names = list({**dict.fromkeys(self._parameter_names),
+                                      **dict.fromkeys(variables)})
 
     def _describe(self, fmu: str | Path, mapping: PlantMapping,
                   disturbance: ParameterBox | None, compensation: tuple[str, ...]) -> None:
@@ -177,6 +206,7 @@ class FMUPlant(Plant):
             raise InputError(f"{fmu}: {self.nx} continuous states, but eq. 1 with m = {self.m} "
                              f"outputs needs 2m = {2 * self.m} (y and dy): F and f cannot be probed")
         self._state_names = state_names(self.md)
+        self.state_names = tuple(self._state_names)
         self._derivative_names = [d.variable.name for d in self.md.derivatives]
         index = {name: i for i, name in enumerate(self._state_names)}
         # y and dy are states (our plants) or outputs of the states (e.g. phiA = phi_rel + phi0)
@@ -219,6 +249,11 @@ class FMUPlant(Plant):
             instance = _Instance(self, key, f"probe{len(self._instances)}")
         self._instances[key] = instance
         return instance
+
+    def start_states(self, p: np.ndarray | None = None) -> np.ndarray:
+        """The continuous states the FMU starts with (after initialisation with the run's
+        parameters and `p`, the box centre by default), in the order of :attr:`state_names`."""
+        return self._instance(self.box.center if p is None else p).start.copy()
 
     def close(self) -> None:
         """Free every FMU instance, unload the library and remove the extracted files.
@@ -306,8 +341,13 @@ class FMUPlant(Plant):
         return C
 
     def _set_point(self, inst: _Instance, y, dy) -> None:
-        """Set the states so that the mapped outputs are (y, dy): directly, or by Newton."""
+        """Set the states so that the mapped outputs are (y, dy): directly, or by Newton; or,
+        at states, set the states (y, dy) themselves."""
         fmu, x = inst.fmu, inst.x_array
+        if self.at_states:
+            x[:] = np.concatenate([y, dy])
+            fmu.set_continuous_states(inst.x)
+            return
         if self._direct:
             x[self._z_index] = np.concatenate([y, dy])
             fmu.set_continuous_states(inst.x)
@@ -440,7 +480,8 @@ class FMUPlant(Plant):
 
 def fmu_plant(fmu: str | Path, mapping: PlantMapping,
               disturbance: ParameterBox | None = None,
-              compensation: tuple[str, ...] = ()) -> FMUPlant:
+              compensation: tuple[str, ...] = (), *, at_states: bool = False,
+              variables: Sequence[str] = ()) -> FMUPlant:
     """The plant of eq. 1 probed from a Model Exchange FMU under a :class:`PlantMapping`.
 
     Parameters
@@ -455,6 +496,13 @@ def fmu_plant(fmu: str | Path, mapping: PlantMapping,
     compensation : tuple of str, optional
         FMU outputs added to ``u`` by the controller (``u_c``, e.g. the robot's gravity
         torques ``ug1..3``, law 70): ``f`` then includes ``F u_c``.
+    at_states : bool
+        Points at the states: ``(y, dy)`` of a point are the FMU's continuous states (the two
+        halves of the state vector, in the order of :attr:`FMUPlant.state_names`), set
+        directly; ``F`` and ``f`` remain those of the mapped outputs (see the module docstring).
+    variables : sequence of str, optional
+        Parameters (not in the box) whose values follow the box parameters in ``p``: a design
+        region samples them.
 
     Returns
     -------
@@ -462,4 +510,5 @@ def fmu_plant(fmu: str | Path, mapping: PlantMapping,
         Call :meth:`FMUPlant.close` when done: it frees the instances, the loaded library
         and the unzipped files.
     """
-    return FMUPlant(fmu, mapping, disturbance, compensation)
+    return FMUPlant(fmu, mapping, disturbance, compensation, at_states=at_states,
+                    variables=variables)

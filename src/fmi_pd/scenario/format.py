@@ -3,8 +3,8 @@
 A scenario names the plant FMU and how it maps onto eq. 1 (``[plant]``, see
 :mod:`fmi_pd.plant.mapping`), the reference (``[reference]``), any further blocks of the loop
 (``[blocks.NAME]``), how they connect (``[connect]``), the design of the gain and bounds
-(``[design]``), the checks that gate CI (``[[check]]``) and the paper's values for the
-report (``[paper]``)::
+(``[design]``), the stability thresholds of an appendix example (``[stability]``), the
+checks that gate CI (``[[check]]``) and the paper's values for the report (``[paper]``)::
 
     [scenario]
     title = "Application 4, a = 5"
@@ -40,6 +40,27 @@ report (``[paper]``)::
     signal = "pd.e"
     bound = "theorem2.e"     # or a number
 
+    [stability]   # an appendix example: `fmi-pd design` computes its thresholds
+    example = "A3"
+    controller = "pd"
+
+    [paper]   # a printed value, what it is compared with, and the verdict (see PaperValue)
+    "ratio:max:pd.e/app4_a10" = { value = 4.08, verdict = "unprinted", explanation = "..." }
+
+The design region ``[design.region]`` (and any further ``[design.regions.NAME]``, reported
+beside it) ranges over ``t``, the mapped outputs ``y`` and ``dy``, and any variable of the
+FMU by name, each a ``[min, max]`` or a number:
+
+* continuous states (``beta1 = [-3.14, 3.14]``): the design then sets the states directly,
+  the states the region does not name held at their start values (``[plant] start``, else
+  the FMU's), and ``y, dy`` are the outputs at those states; a region names states or
+  ``y``/``dy``, not both. This is how a workspace law (outputs: the pose) is designed over
+  the paper's joint box (eqs. 64-65): the pose does not determine the joints.
+* parameters not in ``[plant.uncertain]``: sampled over their range (the uncertain box is
+  enumerated at its vertices, Lemma 2; a region samples and refines).
+
+The names are checked against the FMU when the design runs.
+
 Loading checks every key and type and names the first bad one (file, table, key);
 :func:`load_scenario` returns a :class:`Scenario`, plain data that a worker process can
 receive. Building and running the loop is :mod:`fmi_pd.scenario.runs`.
@@ -56,9 +77,10 @@ from fmi_pd.errors import InputError
 from fmi_pd.plant.mapping import PlantMapping, mapping_from_table
 from fmi_pd.tables import REQUIRED, Table, load_toml
 
-__all__ = ["Scenario", "Check", "DesignSpec", "ReferenceSpec", "load_scenario",
-           "scenario_from_dict", "CHECK_KINDS", "REFERENCE_KINDS", "DESIGN_FORMS",
-           "MAX_STEPS", "MAX_SAMPLES", "MAX_RHO_POINTS"]
+__all__ = ["Scenario", "Check", "DesignSpec", "StabilitySpec", "PaperValue", "ReferenceSpec",
+           "load_scenario", "scenario_from_dict", "CHECK_KINDS", "REFERENCE_KINDS",
+           "DESIGN_FORMS", "STABILITY_EXAMPLES", "VERDICTS", "MAX_STEPS", "MAX_SAMPLES",
+           "MAX_RHO_POINTS"]
 
 #: ``max``: max over time <= bound; ``final``: the last value <= bound; ``diverges``: the max
 #: exceeds ``threshold`` (or the run stops); ``settles``: below ``threshold`` for good from a
@@ -67,16 +89,26 @@ CHECK_KINDS = ("max", "final", "diverges", "settles")
 REFERENCE_KINDS = ("expression", "bessel", "spline", "constant")
 DESIGN_FORMS = ("identity", "diagonal", "jacobian_transpose", "jacobian_inverse", "constant",
                 "nominal_inverse", "pseudo_inverse")
-_TOP = {"scenario", "plant", "reference", "blocks", "connect", "design", "check", "paper"}
+#: The appendix examples whose stability threshold ``[stability]`` computes (eqs. A4, A8, A16).
+STABILITY_EXAMPLES = ("A1", "A2", "A3")
+#: Verdicts of a ``[paper]`` entry: the computed value agrees within the stated tolerance;
+#: the printed value is a misprint (explained); it depends on a signal the paper does not
+#: print (explained, ours stated).
+VERDICTS = ("agrees", "misprint", "unprinted")
+_TOP = {"scenario", "plant", "reference", "blocks", "connect", "design", "stability", "check",
+        "paper"}
 _SCENARIO = {"title", "paper", "stop_time", "step", "integrator", "seed", "description",
              "timeout"}
 _REFERENCE = {"kind", "r", "dr", "ddr", "times", "values", "omega_b", "degree", "value",
               "time_scale", "left_extension", "left_start"}
-_DESIGN = {"form", "weights", "G0", "g", "a", "region", "samples", "seed", "rho_max", "n_rho",
-           "compensation", "velocity_noise", "structure", "disturbance", "tf", "jacobian"}
+_DESIGN = {"form", "weights", "G0", "g", "a", "region", "regions", "samples", "seed", "rho_max",
+           "n_rho", "compensation", "velocity_noise", "structure", "disturbance", "tf"}
+_REGION_KEYWORDS = ("t", "y", "dy")
 # [paper] keys: the computed value each printed number is compared with in REPORT.md
-_PAPER_KEY = re.compile(r"(max|final):[\w.@()]+|design:(g_min|g|rho1|rho2|e_bound|de_bound|t5|t50|"
-                        r"a_breve|margin)|ratio:(max|final):[\w.@()]+/[\w-]+")
+_PAPER_KEY = re.compile(r"(max|final|initial):[\w.@()]+|design:(g_min|g|rho1|rho2|e_bound|"
+                        r"de_bound|t5|t50|a_breve|margin)|ratio:(max|final):[\w.@()]+/[\w-]+|"
+                        r"threshold:[\w*]+")
+_PAPER_ENTRY = {"value", "tolerance", "verdict", "explanation"}
 _CHECK = {"name", "signal", "kind", "bound", "after", "expect", "threshold"}
 
 
@@ -107,7 +139,9 @@ class DesignSpec:
     weights: tuple[float, ...] = ()
     G0: tuple = ()
     g: float | None = None
-    region: Mapping[str, Any] = field(default_factory=dict)  # t: float or (t0, t1); y, dy: ranges
+    # t: float or (t0, t1); y, dy: ranges; any other key: an FMU variable's (min, max)
+    region: Mapping[str, Any] = field(default_factory=dict)
+    regions: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  # reported beside
     samples: int = 512
     seed: int = 0
     rho_max: float = 100.0
@@ -117,6 +151,35 @@ class DesignSpec:
     structure: str = "vertex"
     disturbance: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     tf: float | None = None
+
+
+@dataclass(frozen=True)
+class StabilitySpec:
+    """The ``[stability]`` table: which appendix analysis gives the scenario's thresholds.
+
+    ``example`` is one of :data:`STABILITY_EXAMPLES`; the analysis takes the plant's
+    parameters from ``[plant.parameters]`` (else the FMU's start values) and the controller's
+    gains from the block ``controller``.
+    """
+
+    example: str
+    controller: str
+
+
+@dataclass(frozen=True)
+class PaperValue:
+    """A ``[paper]`` entry: a printed number, and the verdict of the comparison with ours.
+
+    Written ``key = number`` (no verdict stated) or ``key = { value = ..., verdict = ...,
+    tolerance = ..., explanation = ... }``; ``value`` is a number or a printed band
+    ``[low, high]``. ``verdict = "agrees"`` needs a relative ``tolerance`` (a band: inside
+    it); ``"misprint"`` and ``"unprinted"`` need an ``explanation``.
+    """
+
+    value: float | tuple[float, float]
+    verdict: str | None = None
+    tolerance: float | None = None
+    explanation: str = ""
 
 
 @dataclass(frozen=True)
@@ -151,7 +214,8 @@ class Scenario:
     connect: Mapping[str, Any]
     design: DesignSpec | None
     checks: tuple[Check, ...]
-    paper_values: Mapping[str, float]
+    paper_values: Mapping[str, PaperValue]
+    stability: StabilitySpec | None = None
     timeout: float = 600.0  # wall-clock limit of one run [s]
 
     @property
@@ -221,20 +285,27 @@ def _ranges(table: Table, key: str, m: int) -> Any:
     return table.interval(key, value)
 
 
-def _region(table: Table, m: int) -> dict[str, Any]:
-    table.allow({"t", "y", "dy"})
+def _region(table: Table, m: int, uncertain: Mapping[str, Any]) -> dict[str, Any]:
+    """A design region: ``t``, ``y``, ``dy`` and FMU variables by name (see the module
+    docstring; the names are checked against the FMU when the design runs)."""
     region: dict[str, Any] = {}
-    if "t" in table:
-        t = table.get("t")
-        region["t"] = table.interval("t", t) if isinstance(t, list) else table.float("t")
-    for key in ("y", "dy"):
-        ranges = _ranges(table, key, m)
-        if ranges is not None:
-            region[key] = ranges
+    for key in table.keys():
+        value = table.get(key)
+        if key in ("y", "dy"):
+            region[key] = _ranges(table, key, m)
+        elif key in uncertain:
+            raise table.error(key, "is in [plant.uncertain], whose vertices the design "
+                                   "enumerates; a region samples its variables: name it in "
+                                   "one of them")
+        elif isinstance(value, list):
+            region[key] = table.interval(key, value)
+        else:
+            number = table.float(key)
+            region[key] = number if key == "t" else (number, number)
     return region
 
 
-def _design(table: Table, m: int) -> DesignSpec:
+def _design(table: Table, m: int, uncertain: Mapping[str, Any]) -> DesignSpec:
     table.allow(_DESIGN)
     spec: dict[str, Any] = {
         "form": table.str("form", choices=DESIGN_FORMS),
@@ -257,7 +328,10 @@ def _design(table: Table, m: int) -> DesignSpec:
         spec["weights"] = table.floats("weights", REQUIRED, length=m)
     if spec["form"] == "constant":
         spec["G0"] = table.matrix("G0")
-    spec["region"] = _region(table.table("region"), m)
+    spec["region"] = _region(table.table("region"), m, uncertain)
+    regions = table.table("regions")
+    spec["regions"] = {name: _region(regions.table(name), m, uncertain)
+                       for name in regions.keys()}
     disturbance = table.table("disturbance")
     spec["disturbance"] = {name: disturbance.interval(name) for name in disturbance.keys()}
     return DesignSpec(**spec)
@@ -293,6 +367,35 @@ def _check(table: Table, index: int) -> Check:
                  bound=bound, after=table.float("after", 0.0),
                  expect=table.str("expect", "hold", ("hold", "violate")),
                  threshold=threshold)
+
+
+def _stability(table: Table, blocks: Mapping[str, Any]) -> StabilitySpec:
+    table.allow({"example", "controller"})
+    controller = table.str("controller")
+    if controller not in blocks:
+        raise table.error("controller", f"no block {controller!r} (blocks: "
+                                        f"{', '.join(blocks) or 'none'})")
+    return StabilitySpec(example=table.str("example", choices=STABILITY_EXAMPLES),
+                         controller=controller)
+
+
+def _paper_value(table: Table, key: str) -> PaperValue:
+    """One ``[paper]`` entry (see :class:`PaperValue`)."""
+    entry = table.get(key)
+    if not isinstance(entry, dict):
+        return PaperValue(table.float(key))
+    where = Table(entry, table.file, f"{table.name}.{key!r}")
+    where.allow(_PAPER_ENTRY)
+    value = where.get("value")
+    value = where.interval("value") if isinstance(value, list) else where.float("value")
+    verdict = where.str("verdict", choices=VERDICTS)
+    tolerance = where.float("tolerance", None, positive=True) if "tolerance" in where else None
+    explanation = where.str("explanation", "")
+    if verdict == "agrees" and tolerance is None and not isinstance(value, tuple):
+        raise where.error("tolerance", "missing (the relative tolerance of the agreement)")
+    if verdict != "agrees" and not explanation:
+        raise where.error("explanation", f"missing (why the verdict is {verdict!r})")
+    return PaperValue(value, verdict, tolerance, explanation)
 
 
 def _blocks(top: Table) -> dict[str, dict[str, Any]]:
@@ -334,7 +437,7 @@ def scenario_from_dict(data: Mapping, path: Path) -> Scenario:
         if not (isinstance(source, str) or (isinstance(source, list)
                                             and all(isinstance(s, str) for s in source))):
             raise connect_table.error(f"{target!r}", "must be 'block.port' or a list of them")
-    design = _design(top.table("design"), plant.m) if "design" in top else None
+    design = _design(top.table("design"), plant.m, plant.uncertain) if "design" in top else None
     checks = tuple(_check(t, i) for i, t in enumerate(top.tables("check")))
     if any(isinstance(c.bound, str) for c in checks) and design is None:
         raise InputError(f"{path} [[check]]: a 'theorem2' bound needs a [design] table")
@@ -342,16 +445,19 @@ def scenario_from_dict(data: Mapping, path: Path) -> Scenario:
     for key in paper.keys():
         if not _PAPER_KEY.fullmatch(key):
             raise paper.error(f"{key!r}", "is not 'max:COLUMN', 'final:COLUMN', "
-                                          "'design:QUANTITY' or 'ratio:max:COLUMN/SCENARIO'")
-    paper_values = {k: paper.float(k) for k in paper.keys()}
+                                          "'initial:COLUMN', 'design:QUANTITY', "
+                                          "'threshold:NAME' or 'ratio:max:COLUMN/SCENARIO'")
+    paper_values = {k: _paper_value(paper, k) for k in paper.keys()}
+    blocks = _blocks(top)
+    stability = _stability(top.table("stability"), blocks) if "stability" in top else None
     return Scenario(
         path=path, title=head.str("title", path.stem), paper=head.str("paper", ""),
         stop_time=stop_time, step=step,
         integrator=head.str("integrator", "rk4", ("rk4", "euler")),
         seed=head.int("seed", 0, minimum=0),
         plant=plant, plant_kind=kind, plant_start=start, reference=reference,
-        blocks=_blocks(top), connect=dict(connect_table.data), design=design, checks=checks,
-        paper_values=paper_values)
+        blocks=blocks, connect=dict(connect_table.data), design=design, checks=checks,
+        paper_values=paper_values, stability=stability)
 
 
 def load_scenario(path: str | Path) -> Scenario:

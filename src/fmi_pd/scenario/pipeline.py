@@ -67,12 +67,13 @@ def _design_in_child(scenario: Scenario, extractions: str) -> DesignReport:
 
 
 def design_if_needed(scenario: Scenario, timeout: float | None = None) -> DesignReport | None:
-    """The scenario's design when it has a ``[design]`` table, else None.
+    """The scenario's design when it has a ``[design]`` (or a ``[stability]``) table, else
+    None.
 
     The design probes the plant FMU, so it runs in a child process too (a crash or a hang
     there is an error naming the design, not the end of the command).
     """
-    if scenario.design is None:
+    if scenario.design is None and scenario.stability is None:
         return None
     scenario_fmus(scenario)  # refuse a bad FMU here, with exit 2
     try:

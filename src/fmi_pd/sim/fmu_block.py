@@ -8,7 +8,8 @@ the blocks that read it whenever its outputs are states (a plant), and after its
 sources when they feed through (a static map such as ``BJTBias``).
 
 Optionally the block also outputs a Jacobian of some of its variables with respect to others,
-from ``fmi2GetDirectionalDerivative`` (e.g. the ``J`` of eq. 56 for the scheme of Figure 5).
+from ``fmi2GetDirectionalDerivative``, or by central differences in inputs with stated
+increments (eq. 56, the ``J`` of the scheme of Figure 5 as the paper computes it).
 
 The block is driven by its :class:`FMURunner`, which calls the FMU's C functions directly on
 buffers prepared once (the master's per-step path).
@@ -67,10 +68,16 @@ class FMUBlock(Block):
         master step). Its outputs are held between its steps.
     jacobian : (sequence of str, sequence of str), optional
         ``(of, wrt)``: also output ``J_ij = d of_i / d wrt_j`` (row-major), named
-        ``<jacobian_name><i><j>`` (1-based), computed with ``fmi2GetDirectionalDerivative``
-        at every evaluation.
+        ``<jacobian_name><i><j>`` (1-based), computed at every evaluation.
     jacobian_name : str
         Prefix of the Jacobian outputs.
+    jacobian_method : {"directional", "finite-difference"}
+        ``"directional"``: ``fmi2GetDirectionalDerivative`` (exact); ``"finite-difference"``:
+        the central differences of eq. 56, ``(of(w + h_j e_j) - of(w - h_j e_j)) / (2 h_j)``,
+        in inputs `wrt` (the inputs are restored afterwards).
+    jacobian_increment : float or sequence of float, optional
+        The increments ``h_j`` of the finite differences, one for all or one per `wrt`
+        (eq. 56: 0.01 for v1, 0.1 for v2).
     logging_on : bool
         Ask the FMU to log every call (kept in the instance's log; slow).
     feedthrough : bool, optional
@@ -93,6 +100,8 @@ class FMUBlock(Block):
                  sample_time: float | None = None,
                  jacobian: tuple[Sequence[str], Sequence[str]] | None = None,
                  jacobian_name: str = "J",
+                 jacobian_method: str = "directional",
+                 jacobian_increment: float | Sequence[float] | None = None,
                  logging_on: bool = False,
                  feedthrough: bool | None = None) -> None:
         self.fmu = Path(fmu)
@@ -129,12 +138,18 @@ class FMUBlock(Block):
         self.state_names = tuple(state_names(md))
 
         self.jacobian: tuple[tuple[str, ...], tuple[str, ...]] | None = None
+        self.jacobian_increment: tuple[float, ...] | None = None  # None: directional
+        if jacobian is None and (jacobian_method != "directional" or jacobian_increment):
+            raise InputError(f"{self.fmu.name}: jacobian_method, jacobian_increment: need "
+                             f"a jacobian (of, wrt)")
         jacobian_outputs: list[str] = []
         if jacobian is not None:
             of, wrt = (tuple(real(n, "jacobian") for n in names) for names in jacobian)
             if not of or not wrt:
                 raise InputError(f"{self.fmu.name}: jacobian: needs variables 'of' and 'wrt'")
             self.jacobian = (of, wrt)
+            self.jacobian_increment = _increments(self.fmu.name, jacobian_method,
+                                                  jacobian_increment, wrt, variables)
             wide = len(of) > 9 or len(wrt) > 9
             jacobian_outputs = [f"{jacobian_name}{i}_{j}" if wide else f"{jacobian_name}{i}{j}"
                                 for i in range(1, len(of) + 1) for j in range(1, len(wrt) + 1)]
@@ -222,6 +237,32 @@ class FMUBlock(Block):
 
     def __repr__(self) -> str:
         return f"FMUBlock({str(self.fmu)!r}, kind={self.kind!r})"
+
+
+def _increments(fmu: str, method: str, increment, wrt: tuple[str, ...],
+                variables: Mapping[str, Any]) -> tuple[float, ...] | None:
+    """The increments of the finite-difference Jacobian (None: directional derivatives)."""
+    if method == "directional":
+        if increment is not None:
+            raise InputError(f"{fmu}: jacobian_increment: only for jacobian_method = "
+                             f"'finite-difference'")
+        return None
+    if method != "finite-difference":
+        raise InputError(f"{fmu}: jacobian_method: must be 'directional' or "
+                         f"'finite-difference', got {method!r}")
+    if increment is None:
+        raise InputError(f"{fmu}: jacobian_increment: missing (the increments h of eq. 56, "
+                         f"one for all or one per wrt)")
+    steps = [increment] * len(wrt) if np.ndim(increment) == 0 else list(increment)
+    if len(steps) != len(wrt) or not all(isinstance(h, (int, float)) and not isinstance(h, bool) and h > 0
+                                              for h in steps):
+        raise InputError(f"{fmu}: jacobian_increment: must be a number > 0 or {len(wrt)} of "
+                         f"them, got {increment!r}")
+    for name in wrt:
+        if variables[name].causality != "input":
+            raise InputError(f"{fmu}: jacobian: finite differences are in inputs; {name!r} "
+                             f"is a {variables[name].causality}")
+    return tuple(float(h) for h in steps)
 
 
 class FMURunner(Runner):
@@ -390,6 +431,9 @@ class FMURunner(Runner):
             raise self.failed(exc) from exc
 
     def _jacobian(self) -> None:
+        if self.block.jacobian_increment is not None:
+            self._central_differences()
+            return
         of, wrt, seed, column, lo = self.jacobian
         values, m = self.run.values, wrt.n
         for j in range(m):
@@ -398,6 +442,26 @@ class FMURunner(Runner):
             seed[j] = 0.0
             for i in range(of.n):
                 values[lo + i * m + j] = column[i]
+
+    def _central_differences(self) -> None:
+        """``J_ij = (of_i(w + h_j e_j) - of_i(w - h_j e_j)) / (2 h_j)`` in the inputs `w`
+        (eq. 56); the inputs are restored."""
+        of, wrt, _, _, lo = self.jacobian
+        values, m, steps = self.run.values, wrt.n, self.block.jacobian_increment
+        wrt.get()
+        w = wrt.array.copy()
+        for j, h in enumerate(steps):
+            wrt.array[j] = w[j] + h
+            wrt.set()
+            of.get()
+            plus = of.array.copy()
+            wrt.array[j] = w[j] - h
+            wrt.set()
+            of.get()
+            wrt.array[j] = w[j]
+            for i in range(of.n):
+                values[lo + i * m + j] = (plus[i] - of.array[i]) / (2.0 * h)
+        wrt.set()
 
     def free(self) -> None:
         """Free the FMU instance."""
