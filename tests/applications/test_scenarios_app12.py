@@ -140,14 +140,17 @@ def test_app1_jacobians_are_eq56_and_the_exact_one(row):
     assert abs(fd - dd) > 1e-3 * abs(dd)
 
 
-def test_app1_eq56_run_is_the_numpy_replica():
-    """|c| at 1.2 s from v0 = [0, 0] with eq. 56's J: the FMU run and a numpy RK4 replica."""
+@pytest.mark.parametrize("variant, h", [("", (0.01, 0.1)), ("_dd", (1e-6, 1e-6))])
+def test_app1_runs_are_the_numpy_replica(variant, h):
+    """|c| at 1.2 s from v0 = [0, 0], with eq. 56's J and with the exact one: the FMU runs
+    and a numpy RK4 replica of the scheme (the exact J by central differences of 1e-6)."""
     p = _bjt_parameters()
-    scenario, result = _app1(1)
+    scenario, result = _app1(1, variant)
     v_fmu = _columns(result, "scheme.q", 2)[-1]
-    v_numpy = _replica(scenario.blocks["scheme"]["q0"], p, (0.01, 0.1))
+    v_numpy = _replica(scenario.blocks["scheme"]["q0"], p, h)
     c_fmu, c_numpy = np.linalg.norm(_c(v_fmu, p)), np.linalg.norm(_c(v_numpy, p))
-    print(f"\n|c(1.2)| with eq. 56's J: FMU run {c_fmu:.4e}, numpy replica {c_numpy:.4e}")
+    print(f"\n|c(1.2)| with J of {variant or 'eq. 56'}: FMU run {c_fmu:.4e}, numpy replica "
+          f"{c_numpy:.4e}")
     assert c_fmu == pytest.approx(c_numpy, rel=1e-3)
     assert c_fmu == pytest.approx(float(_norm(result, "plant.c", 2)[-1]), rel=1e-6)
 

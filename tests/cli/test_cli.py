@@ -143,9 +143,9 @@ def test_design_prints_the_appendix_thresholds(capsys):
 ])
 def test_design_region_names_are_checked_against_the_fmu(tmp_path, capsys, region, message):
     text = (SCENARIOS / "app3_a4.toml").read_text()
-    start = text.index("[design.region]")
-    end = text.index("[design.regions.trajectory]")
-    text = text[:start] + "[design.region]\n" + region + "\n\n" + text[end:]
+    start = text.index("\n[design.region]\n")
+    end = text.index("\n[design.regions.trajectory]")
+    text = text[:start] + "\n[design.region]\n" + region + "\n" + text[end:]
     path = write_scenario(tmp_path, text, "app3_bad_region.toml")
     assert main(["design", str(path)]) == 2
     err = capsys.readouterr().err

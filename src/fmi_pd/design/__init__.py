@@ -77,8 +77,7 @@ __all__ = [
     "Plant", "CallablePlant", "plant_from_callables",
     # positivity (eq. 2)
     "StateRegion", "state_region", "OperatingPoint", "Refinement", "PositivityResult",
-    "PositivityError",
-    "check_positivity",
+    "PositivityError", "check_positivity",
     # synthesis (Remark 6)
     "GainForm", "GainDesign", "identity_form", "diagonal_form", "jacobian_transpose_form",
     "jacobian_inverse_form", "nominal_inverse_form", "pseudo_inverse_form", "constant_form",
