@@ -18,7 +18,8 @@ others. An FMU that ends the simulation itself (``fmi2Discard`` with ``fmi2Termi
 (:meth:`~fmi_pd.sim.stepper.Stepper.end`).
 
 Optionally the block also outputs a Jacobian of some of its variables with respect to others,
-from ``fmi2GetDirectionalDerivative`` (e.g. the ``J`` of eq. 56 for the scheme of Figure 5).
+from ``fmi2GetDirectionalDerivative``, or by central differences in inputs with stated
+increments (eq. 56, the ``J`` of the scheme of Figure 5 as the paper computes it).
 
 The block is driven by its :class:`FMURunner`: one instance per point of the run, all of them
 driven by one call per phase into the batch loop (:mod:`fmi_pd.fmi.batch`) when the block's
@@ -95,10 +96,16 @@ class FMUBlock(Block):
         master step). Its outputs are held between its steps.
     jacobian : (sequence of str, sequence of str), optional
         ``(of, wrt)``: also output ``J_ij = d of_i / d wrt_j`` (row-major), named
-        ``<jacobian_name><i><j>`` (1-based), computed with ``fmi2GetDirectionalDerivative``
-        at every evaluation.
+        ``<jacobian_name><i><j>`` (1-based), computed at every evaluation.
     jacobian_name : str
         Prefix of the Jacobian outputs.
+    jacobian_method : {"directional", "finite-difference"}
+        ``"directional"``: ``fmi2GetDirectionalDerivative`` (exact); ``"finite-difference"``:
+        the central differences of eq. 56, ``(of(w + h_j e_j) - of(w - h_j e_j)) / (2 h_j)``,
+        in inputs `wrt` (the inputs are restored afterwards).
+    jacobian_increment : float or sequence of float, optional
+        The increments ``h_j`` of the finite differences, one for all or one per `wrt`
+        (eq. 56: 0.01 for v1, 0.1 for v2).
     logging_on : bool
         Ask the FMU to log every call (kept in the instance's log; slow).
     feedthrough : bool, optional
@@ -125,6 +132,8 @@ class FMUBlock(Block):
                  sample_time: float | None = None,
                  jacobian: tuple[Sequence[str], Sequence[str]] | None = None,
                  jacobian_name: str = "J",
+                 jacobian_method: str = "directional",
+                 jacobian_increment: float | Sequence[float] | None = None,
                  logging_on: bool = False,
                  feedthrough: bool | None = None) -> None:
         self.fmu = Path(fmu)
@@ -179,12 +188,18 @@ class FMUBlock(Block):
         self.state_names = tuple(state_names(md))
 
         self.jacobian: tuple[tuple[str, ...], tuple[str, ...]] | None = None
+        self.jacobian_increment: tuple[float, ...] | None = None  # None: directional
+        if jacobian is None and (jacobian_method != "directional" or jacobian_increment):
+            raise InputError(f"{self.fmu.name}: jacobian_method, jacobian_increment: need "
+                             f"a jacobian (of, wrt)")
         jacobian_outputs: list[str] = []
         if jacobian is not None:
             of, wrt = (tuple(real(n, "jacobian") for n in names) for names in jacobian)
             if not of or not wrt:
                 raise InputError(f"{self.fmu.name}: jacobian: needs variables 'of' and 'wrt'")
             self.jacobian = (of, wrt)
+            self.jacobian_increment = _increments(self.fmu.name, jacobian_method,
+                                                  jacobian_increment, wrt, scalars)
             wide = len(of) > 9 or len(wrt) > 9
             jacobian_outputs = [f"{jacobian_name}{i}_{j}" if wide else f"{jacobian_name}{i}{j}"
                                 for i in range(1, len(of) + 1) for j in range(1, len(wrt) + 1)]
@@ -279,6 +294,50 @@ def _element_names(scalars: Mapping[str, Any], variable: Any) -> list[str]:
     """The names of the scalars of `variable` (itself, or the elements of an array)."""
     return [name for name, e in scalars.items() if e.variable is variable] \
         if getattr(variable, "dimensions", None) else [variable.name]
+
+
+def _increments(fmu: str, method: str, increment, wrt: tuple[str, ...],
+                variables: Mapping[str, Any]) -> tuple[float, ...] | None:
+    """The increments of the finite-difference Jacobian (None: directional derivatives)."""
+    if method == "directional":
+        if increment is not None:
+            raise InputError(f"{fmu}: jacobian_increment: only for jacobian_method = "
+                             f"'finite-difference'")
+        return None
+    if method != "finite-difference":
+        raise InputError(f"{fmu}: jacobian_method: must be 'directional' or "
+                         f"'finite-difference', got {method!r}")
+    if increment is None:
+        raise InputError(f"{fmu}: jacobian_increment: missing (the increments h of eq. 56, "
+                         f"one for all or one per wrt)")
+    steps = [increment] * len(wrt) if np.ndim(increment) == 0 else list(increment)
+    if len(steps) != len(wrt) or not all(isinstance(h, (int, float)) and not isinstance(h, bool) and h > 0
+                                              for h in steps):
+        raise InputError(f"{fmu}: jacobian_increment: must be a number > 0 or {len(wrt)} of "
+                         f"them, got {increment!r}")
+    for name in wrt:
+        if variables[name].causality != "input":
+            raise InputError(f"{fmu}: jacobian: finite differences are in inputs; {name!r} "
+                             f"is a {variables[name].causality}")
+    return tuple(float(h) for h in steps)
+
+
+
+def _central_difference(of: Any, wrt: Any, j: int, h: float, column: np.ndarray) -> None:
+    """Column `j` of eq. 56's Jacobian, ``(of(w + h e_j) - of(w - h e_j)) / (2 h)``, into
+    `column`, in the inputs `w` of one instance (restored afterwards)."""
+    wrt.get()
+    w = float(wrt.array[j])
+    wrt.array[j] = w + h
+    wrt.set()
+    of.get()
+    plus = of.array.copy()
+    wrt.array[j] = w - h
+    wrt.set()
+    of.get()
+    column[:] = (plus - of.array) / (2.0 * h)
+    wrt.array[j] = w
+    wrt.set()
 
 
 class FMURunner(Runner):
@@ -616,16 +675,21 @@ class FMURunner(Runner):
                 raise self.failed(exc) from exc
 
     def _jacobian(self) -> None:
-        """The Jacobian outputs of every running point, by directional derivatives."""
+        """The Jacobian outputs of every running point: directional derivatives, or the
+        central differences of eq. 56."""
         values, lo = self.run.values, self.jacobian_rows
+        steps = self.block.jacobian_increment
         for i, (of, wrt, seed, column) in enumerate(self.jacobian):
             if self.batch.status[i] != RUNNING:
                 continue
             m = wrt.n
             for j in range(m):
-                seed[j] = 1.0
-                self.instances[i].directional_derivative(of, wrt, seed, column)
-                seed[j] = 0.0
+                if steps is None:
+                    seed[j] = 1.0
+                    self.instances[i].directional_derivative(of, wrt, seed, column)
+                    seed[j] = 0.0
+                else:
+                    _central_difference(of, wrt, j, steps[j], column)
                 for r in range(of.n):
                     values[lo + r * m + j, i] = column[r]
 
