@@ -14,10 +14,11 @@ from fmi_pd.errors import InputError
 from fmi_pd.scenario.format import Check, Scenario
 
 if TYPE_CHECKING:  # pragma: no cover
+    from fmi_pd.scenario.hypotheses import HypothesisResult
     from fmi_pd.scenario.runs import RunResult
 
 __all__ = ["CheckOutcome", "CheckMonitor", "evaluate_checks", "failed_checks", "settling_time",
-           "signal_norm", "worst_case"]
+           "signal_norm", "worst_case", "with_hypotheses", "result_rows"]
 
 
 @dataclass(frozen=True)
@@ -34,10 +35,35 @@ class CheckOutcome:
     threshold: float | None = None  # settles: the level
     note: str = ""  # why there is no value (a bound the design could not give)
     early: str = ""  # why the run ended before its stop time (the values are of what it ran)
+    #: a Theorem 2 bound: '' if all its hypotheses held, else the first that broke; None for
+    #: other checks (or no hypotheses known)
+    theorem: str | None = None
+    required: bool = False  # the hypotheses are required: a broken one fails the check
+
+    @property
+    def applies(self) -> bool | None:
+        """Theorem 2 applied to the run (None: not a Theorem 2 bound)."""
+        return None if self.theorem is None else not self.theorem
 
     def describe(self) -> str:
-        """The verdict in one line; a run that ended early says so on it."""
-        return self._verdict() + (f"; the run ended early: {self.early}" if self.early else "")
+        """The verdict in one line: for a Theorem 2 bound, whether the theorem applied (the
+        first broken hypothesis named); a run that ended early says so."""
+        return self._verdict() + self._theorem() + \
+            (f"; the run ended early: {self.early}" if self.early else "")
+
+    def _theorem(self) -> str:
+        if self.theorem is None or self.note:
+            return ""
+        if not self.theorem:
+            return "; Theorem 2 applies (all hypotheses held)"
+        if self.expect != "hold":
+            return f"; Theorem 2 does not apply: {self.theorem}"
+        bound_held = self.value <= self.bound
+        if not bound_held:
+            return f"; Theorem 2 did not apply: {self.theorem}"
+        if self.required:
+            return f"; not guaranteed: {self.theorem} (require_hypotheses)"
+        return f"; but not guaranteed: {self.theorem}"
 
     def _verdict(self) -> str:
         verdict = "PASS" if self.passed else "FAIL"
@@ -109,15 +135,20 @@ def evaluate_checks(scenario: Scenario, result: np.ndarray, failed: bool,
     `unbounded` (why the design gave none). `early` says why a run ended before its stop
     time (an FMU that ended the simulation, or an error): each outcome carries it. This is
     :class:`CheckMonitor` on one point's whole result: a batch's points are judged by the
-    very same reduction.
+    very same reduction. Theorem 2's hypotheses are added by :func:`with_hypotheses`.
     """
     names = list(result.dtype.names)
     monitor = CheckMonitor(scenario, names, 1, bounds, unbounded, times=result["time"])
-    rows = np.ascontiguousarray(
-        np.column_stack([result[n] for n in names]) if len(result) else
-        np.empty((0, len(names))))[:, monitor.columns]
-    monitor.consume(rows, 0, np.array([len(result)]))
+    monitor.consume(result_rows(result, monitor.columns), 0, np.array([len(result)]))
     return monitor.outcomes([failed], [len(result)], [early])[0]
+
+
+def result_rows(result: np.ndarray, columns: Sequence[int]) -> np.ndarray:
+    """Columns `columns` (indices) of a recorded result as a ``(rows, k)`` float array."""
+    names = result.dtype.names
+    if not len(result):
+        return np.empty((0, len(columns)))
+    return np.column_stack([np.asarray(result[names[c]], dtype=float) for c in columns])
 
 
 class CheckMonitor:
@@ -279,6 +310,28 @@ class CheckMonitor:
         passed = holds if check.expect == "hold" else not holds
         return CheckOutcome(check.name, check.kind, value, bound, check.expect, passed, at,
                             check.threshold)
+
+
+def with_hypotheses(scenario: Scenario, outcomes: Sequence[CheckOutcome],
+                    result: HypothesisResult | None) -> tuple[CheckOutcome, ...]:
+    """`outcomes` with Theorem 2's hypotheses on every check of a ``theorem2.*`` bound: the
+    first broken one (or '' if all held) in :attr:`CheckOutcome.theorem`; a check that
+    requires them fails when one broke."""
+    if result is None:
+        return tuple(outcomes)
+    out = []
+    for check, outcome in zip(scenario.checks, outcomes):
+        if not (isinstance(check.bound, str) and check.bound.startswith("theorem2.")) \
+                or outcome.note:
+            out.append(outcome)
+            continue
+        broken = result.first_broken(check.kind)
+        passed = outcome.passed
+        if broken and check.require_hypotheses and check.expect == "hold":
+            passed = False
+        out.append(replace(outcome, theorem=broken, required=check.require_hypotheses,
+                           passed=passed))
+    return tuple(out)
 
 
 def _position(wanted: list[int], column: int) -> int:

@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
 from fmi_pd.children import Exit, Interrupted, run_in_children
-from fmi_pd.design import GainForm
 from fmi_pd.errors import InputError
 from fmi_pd.fmi import extraction_root, set_extraction_root
 from fmi_pd.scenario.factories import plant_fmu_path, scenario_fmu
@@ -39,11 +38,10 @@ __all__ = ["LocalChildren", "DaskExecutor", "dask_executor", "scheduler_address"
 Done = Callable[[int, Exit], None]
 
 
-def _batch_job(scenario: Scenario, points: list, bounds: Mapping[str, float], unbounded: str,
-               gain: GainForm | None, extractions: str) -> list:
+def _batch_job(scenario: Scenario, points: list, terms: Any, extractions: str) -> list:
     from fmi_pd.scenario.runs import _batch_in_child
 
-    return _batch_in_child(scenario, points, bounds, unbounded, gain, extractions)
+    return _batch_in_child(scenario, points, terms, extractions)
 
 
 class LocalChildren:
@@ -52,10 +50,11 @@ class LocalChildren:
     def __init__(self, workers: int = 1) -> None:
         self.workers = max(1, int(workers))
 
-    def run(self, scenario: Scenario, batches: Sequence[list], bounds: Mapping[str, float],
-            unbounded: str, gain: GainForm | None, timeout: float, done: Done) -> None:
-        jobs = [(scenario, b, dict(bounds), unbounded, gain, str(extraction_root()))
-                for b in batches]
+    def run(self, scenario: Scenario, batches: Sequence[list], terms: Any, timeout: float,
+            done: Done) -> None:
+        """Run `batches` (lists of points) with the design's `terms`
+        (:class:`~fmi_pd.scenario.runs.Terms`), calling ``done(k, exit)`` as each ends."""
+        jobs = [(scenario, b, terms, str(extraction_root())) for b in batches]
         run_in_children(_batch_job, jobs, workers=self.workers, timeout=timeout, done=done)
 
 
@@ -87,8 +86,7 @@ def _pointed(scenario: Scenario, paths: Mapping[str, str]) -> Scenario:
                    blocks=blocks)
 
 
-def _on_worker(files: Mapping[str, bytes], scenario: Scenario, points: list,
-               bounds: Mapping[str, float], unbounded: str, gain: GainForm | None,
+def _on_worker(files: Mapping[str, bytes], scenario: Scenario, points: list, terms: Any,
                timeout: float) -> Exit:
     """A Dask task: write the FMUs into the worker's folder (once per content), then run
     the batch in a child process of the worker."""
@@ -111,9 +109,8 @@ def _on_worker(files: Mapping[str, bytes], scenario: Scenario, points: list,
     # have children; the batch's child is ended by run_in_children on every path, so it
     # cannot outlive the worker.
     multiprocessing.current_process()._config["daemon"] = False
-    (ended,) = run_in_children(_batch_job, [(_pointed(scenario, paths), points, dict(bounds),
-                                             unbounded, gain, str(extractions))],
-                               timeout=timeout)
+    (ended,) = run_in_children(_batch_job, [(_pointed(scenario, paths), points, terms,
+                                             str(extractions))], timeout=timeout)
     return ended
 
 
@@ -137,13 +134,14 @@ class DaskExecutor:
             self._files[key] = self.client.scatter(data, broadcast=True)
         return self._files[key]
 
-    def run(self, scenario: Scenario, batches: Sequence[list], bounds: Mapping[str, float],
-            unbounded: str, gain: GainForm | None, timeout: float, done: Done) -> None:
+    def run(self, scenario: Scenario, batches: Sequence[list], terms: Any, timeout: float,
+            done: Done) -> None:
+        """As :meth:`LocalChildren.run`, each batch a task of the cluster."""
         from distributed import as_completed
 
         files = self._scattered(scenario)
-        futures = {self.client.submit(_on_worker, files, scenario, b, dict(bounds), unbounded,
-                                      gain, timeout, pure=False): k
+        futures = {self.client.submit(_on_worker, files, scenario, b, terms, timeout,
+                                      pure=False): k
                    for k, b in enumerate(batches)}
         try:
             for future in as_completed(list(futures)):

@@ -67,6 +67,8 @@ from fmi_pd.fmi import read_archive, read_description
 from fmi_pd.plant import FMUPlant, estimate_positivity, fmu_plant
 from fmi_pd.scenario.factories import build_loop, make_reference, plant_fmu_path, spec_gain
 from fmi_pd.scenario.format import DesignSpec, Scenario, load_scenario
+from fmi_pd.scenario.hypotheses import Assumptions, RegionAssumption
+from fmi_pd.sim import vector_names
 
 __all__ = ["DesignReport", "design_scenario"]
 
@@ -107,6 +109,8 @@ class DesignReport:
     regions: tuple[dict[str, Any], ...] = ()
     thresholds: tuple[dict[str, Any], ...] = ()
     stability: dict[str, Any] | None = None
+    assumptions: Assumptions | None = None  # what the bounds rest on (Theorem 2's hypotheses)
+    rests_on: tuple[str, ...] = ()  # the same, said: sampled points, refined, given or held
 
     @property
     def bounds(self) -> dict[str, float]:
@@ -118,8 +122,11 @@ class DesignReport:
     def as_dict(self) -> dict[str, Any]:
         keys = ("scenario", "form", "g", "g_min", "feasible", "margin", "worst_point",
                 "guarantee", "n_points", "a", "rho1", "rho2", "a_breve", "e_bound", "de_bound",
-                "t5", "t50", "message", "refined", "regions", "thresholds", "stability")
-        return {k: _clean(getattr(self, k)) for k in keys}
+                "t5", "t50", "message", "refined", "regions", "thresholds", "stability",
+                "rests_on")
+        out = {k: _clean(getattr(self, k)) for k in keys}
+        out["assumptions"] = self.assumptions.as_dict() if self.assumptions else None
+        return out
 
     def lines(self) -> list[str]:
         """A readable report."""
@@ -154,6 +161,8 @@ class DesignReport:
                     f"  bounds (Thm 2)   |e| <= rho1/a = {_fmt(self.e_bound)}, "
                     f"|de| <= sqrt(2) rho1 = {_fmt(self.de_bound)}",
                     f"  settling         t50 = {_fmt(self.t50)} s, t5 = {_fmt(self.t5)} s (Remark 4)"]
+        for i, line in enumerate(self.rests_on):
+            out.append(f"  {'rests on' if i == 0 else '':16} {line}")
         return out
 
     def _stability_lines(self) -> list[str]:
@@ -590,6 +599,9 @@ def _probed_design(scenario: Scenario, fmu, majorant: bool) -> DesignReport:
             message = (f"G = {g if g is not None else 'any g'} * {form.name} fails the positivity "
                        f"condition (eq. 2): margin {check.margin:.4g}; {synthesis.message}")
         first = designs[0].summary
+        assumptions = _assumptions(scenario, designs, bounds, g, spec.tf or scenario.stop_time,
+                                   base) if bounds else None
+        rests_on = _rests_on(scenario, designs, curve, spec.tf or scenario.stop_time)
     finally:
         plants.close()
     return DesignReport(
@@ -601,4 +613,86 @@ def _probed_design(scenario: Scenario, fmu, majorant: bool) -> DesignReport:
         de_bound=bounds.de_bound if bounds else None, t5=bounds.t5 if bounds else None,
         t50=bounds.t50 if bounds else None, curve=curve, message=message,
         gain=None if g is None or form.kind == "function" else form.scaled(g).portable(),
-        refined=tuple(first["refined"]), regions=tuple(d.summary for d in designs[1:]))
+        refined=tuple(first["refined"]), regions=tuple(d.summary for d in designs[1:]),
+        assumptions=assumptions, rests_on=rests_on)
+
+
+# ------------------------------------------------------- what it rests on --
+
+def _region_name(where: _Region) -> str:
+    return f"[design.regions.{where.name}]" if where.name else "[design.region]"
+
+
+def _region_ranges(scenario: Scenario, where: _Region) -> tuple[dict, tuple[str, ...]]:
+    """A region's ranges by FMU variable (``t``, outputs or states, parameters), and the
+    variables whose range the scenario gave (the others the design held at one value)."""
+    spec, mapping = scenario.design, scenario.plant
+    table = spec.regions[where.name] if where.name else spec.region
+    box = where.region.box
+    m = where.region.m
+    names = list(box.names)
+    if not where.at_states:  # y1..ym, dy1..dym are the mapped outputs
+        names[1: 1 + 2 * m] = [*mapping.y, *mapping.dy]
+    ranges = {n: (float(lo), float(hi)) for n, lo, hi in zip(names, box.lower, box.upper)}
+    given = ["t"] if "t" in table else []
+    if where.at_states:
+        given += [n for n in names[1: 1 + 2 * m] if n in table]
+    else:
+        given += [*(mapping.y if "y" in table else ()), *(mapping.dy if "dy" in table else ())]
+    given += list(where.variables)
+    return ranges, tuple(given)
+
+
+def _assumptions(scenario: Scenario, designs: list[_RegionDesign], bounds, g: float,
+                 tf: float, base: FMUPlant) -> Assumptions:
+    """The hypotheses of Theorem 2 as this design made them (see
+    :mod:`fmi_pd.scenario.hypotheses`)."""
+    spec, mapping = scenario.design, scenario.plant
+    regions = []
+    for d in designs:
+        ranges, given = _region_ranges(scenario, d.where)
+        regions.append(RegionAssumption(_region_name(d.where), ranges, given,
+                                        d.where.variables, bool(d.check.satisfied)))
+    m, h = mapping.m, scenario.step
+    times = h * np.arange(int(math.floor(tf / h + 1e-9)) + 1)
+    sample = make_reference(scenario.reference, m)(times)
+    reference = {}
+    for channel, values in zip(("r", "dr", "ddr"), sample):
+        for name, column in zip(vector_names(channel, m), np.asarray(values).reshape(len(times), m).T):
+            reference[name] = (float(column.min()), float(column.max()))
+    md = base.md
+    inputs = {v.name: float(scenario.plant_start.get(v.name, v.start or 0.0))
+              for v in md.modelVariables
+              if v.causality == "input" and v.type in ("Real", "Float64")
+              and v.name not in (*mapping.u, *mapping.d)}
+    return Assumptions(
+        a=float(bounds.a), rho1=float(bounds.rho1), rho2=float(bounds.rho2),
+        a_breve=float(bounds.a_breve), regions=tuple(regions), box=dict(mapping.uncertain),
+        disturbance={k: tuple(v) for k, v in spec.disturbance.items()}, inputs=inputs,
+        horizon=(0.0, float(tf)), reference=reference,
+        velocity_noise=float(spec.velocity_noise))
+
+
+def _rests_on(scenario: Scenario, designs: list[_RegionDesign], curve, tf: float
+              ) -> tuple[str, ...]:
+    """What the guarantee rests on, one line each: per region the points eq. 2 was
+    evaluated at (all vertices of Lemmas 2-4, or sampled), the worst refined by L-BFGS-B,
+    the variables given and those held; the majorant's samples."""
+    lines = []
+    for d in designs:
+        check = d.check
+        ranges, given = _region_ranges(scenario, d.where)
+        held = [f"{n} = {lo:.4g}" for n, (lo, hi) in ranges.items() if n not in given]
+        kind = ("every vertex of Lemmas 2-4" if check.guarantee == "vertex" else
+                "sampled points")
+        refined = len(check.refinements)
+        lines.append(
+            f"eq. 2 over {_region_name(d.where)}: {check.n_points} {kind}"
+            f"{f', the {refined} worst refined by L-BFGS-B' if refined else ''}; given: "
+            f"{', '.join(given) or 'none'}; held: {', '.join(held) or 'none'}"
+            f"{'' if check.satisfied else ' (eq. 2 fails there at the g used)'}")
+    if curve is not None:
+        lines.append(f"majorant (eq. 51): {curve.n_samples} sampled points per rho over t in "
+                     f"[0, {tf:g}], the box and the ellipsoid ||x||_P = rho, the best refined "
+                     f"by L-BFGS-B")
+    return tuple(lines)

@@ -67,7 +67,14 @@ from fmi_pd.design import (
 )
 from fmi_pd.errors import InputError
 from fmi_pd.export.ssp import SystemStructure, read_ssp, safe_extract
-from fmi_pd.fmi import content_hash, distinct, elements, extraction_root, read_description
+from fmi_pd.fmi import (
+    content_hash,
+    distinct,
+    elements,
+    extraction_root,
+    read_description,
+    state_names,
+)
 from fmi_pd.plant import PlantMapping, check_mapping
 from fmi_pd.scenario.expressions import parse_expression
 from fmi_pd.scenario.format import DesignSpec, ReferenceSpec, Scenario
@@ -409,6 +416,17 @@ def _add_system(loop: Loop, scenario: Scenario) -> dict[str, list[str]]:
     return {role: list(getattr(mapping, role)) for role in _ROLES}
 
 
+def _region_states(scenario: Scenario, md: Any) -> list[str]:
+    """The states the design regions name: recorded, so that a run can be held against the
+    region (:mod:`fmi_pd.scenario.hypotheses`)."""
+    if scenario.design is None:
+        return []
+    tables = [scenario.design.region, *scenario.design.regions.values()]
+    names = dict.fromkeys(k for table in tables for k in table if k not in ("t", "y", "dy"))
+    states = set(state_names(md))
+    return [n for n in names if n in states]
+
+
 def build_loop(scenario: Scenario, gain: GainForm | None = None) -> Loop:
     """The :class:`~fmi_pd.sim.Loop` of a scenario (blocks ``plant``, ``ref`` and the rest).
 
@@ -430,7 +448,8 @@ def build_loop(scenario: Scenario, gain: GainForm | None = None) -> Loop:
         # the plant's outputs: its Real output scalars, the variables the mapping reads and
         # those it records (of any type), an alias of another once; its other variables are
         # ignored
-        named = [*plant.y, *plant.dy, *plant.jacobian, *plant.gravity, *plant.record]
+        named = [*plant.y, *plant.dy, *plant.jacobian, *plant.gravity, *plant.record,
+                 *_region_states(scenario, md)]
         reals = [e.name for e in elements(md).values() if e.causality == "output" and e.is_real]
         kept = set(distinct(md, named + reals))  # a name the mapping uses wins over its aliases
         outputs = [n for n in reals if n in kept] + \

@@ -40,6 +40,7 @@ checks that gate CI (``[[check]]``) and the paper's values for the report (``[pa
     [[check]]
     signal = "pd.e"
     bound = "theorem2.e"     # or a number
+    # require_hypotheses = false   # a broken hypothesis of Theorem 2 only noted, not a FAIL
 
     [stability]   # an appendix example: `fmi-pd design` computes its thresholds
     example = "A3"
@@ -61,6 +62,12 @@ FMU by name, each a ``[min, max]`` or a number:
   enumerated at its vertices, Lemma 2; a region samples and refines).
 
 The names are checked against the FMU when the design runs.
+
+A check of a Theorem 2 bound (``theorem2.e``, ``theorem2.de``) also holds the run against
+the theorem's hypotheses (the state inside a design region, the disturbance and the
+reference inside what the design assumed, the loop that of eq. 18, the initial error inside
+the basin; :mod:`fmi_pd.scenario.hypotheses`): its verdict says whether the theorem applied,
+and a broken hypothesis fails it unless ``require_hypotheses = false``.
 
 Loading checks every key and type and names the first bad one (file, table, key);
 :func:`load_scenario` returns a :class:`Scenario`, plain data that a worker process can
@@ -110,7 +117,8 @@ _PAPER_KEY = re.compile(r"(max|final|initial):[\w.@()]+|design:(g_min|g|rho1|rho
                         r"de_bound|t5|t50|a_breve|margin)|ratio:(max|final):[\w.@()]+/[\w-]+|"
                         r"threshold:[\w*]+")
 _PAPER_ENTRY = {"value", "tolerance", "verdict", "explanation"}
-_CHECK = {"name", "signal", "kind", "bound", "after", "expect", "threshold"}
+_CHECK = {"name", "signal", "kind", "bound", "after", "expect", "threshold",
+          "require_hypotheses"}
 
 
 @dataclass(frozen=True)
@@ -194,6 +202,9 @@ class Check:
     after: float = 0.0
     expect: str = "hold"
     threshold: float | None = None  # settles: the level to stay below
+    #: a Theorem 2 bound fails when one of the theorem's hypotheses broke (the default for
+    #: ``theorem2.*`` bounds; see :mod:`fmi_pd.scenario.hypotheses`)
+    require_hypotheses: bool = False
 
 
 @dataclass(frozen=True)
@@ -365,10 +376,15 @@ def _check(table: Table, index: int) -> Check:
     signal = table.strings("signal")
     if not signal:
         raise table.error("signal", "missing")
+    theorem = isinstance(bound, str)
+    if "require_hypotheses" in table and not theorem:
+        raise table.error("require_hypotheses", "only for a Theorem 2 bound ('theorem2.e', "
+                                                "'theorem2.de'): a stated bound has none")
     return Check(name=table.str("name", f"check {index + 1}"), signal=signal, kind=kind,
                  bound=bound, after=table.float("after", 0.0),
                  expect=table.str("expect", "hold", ("hold", "violate")),
-                 threshold=threshold)
+                 threshold=threshold,
+                 require_hypotheses=table.bool("require_hypotheses", True) if theorem else False)
 
 
 def _stability(table: Table, blocks: Mapping[str, Any]) -> StabilitySpec:

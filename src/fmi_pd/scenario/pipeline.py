@@ -119,7 +119,8 @@ def simulate_scenario(scenario: Scenario, design: DesignReport | None = None,
     if design is None:
         design = design_if_needed(scenario, timeout)
     (run,) = run_points(scenario, [{}], design.bounds if design else {}, timeout=timeout,
-                        unbounded=_unbounded(design), gain=design.gain if design else None)
+                        unbounded=_unbounded(design), gain=design.gain if design else None,
+                        assumptions=design.assumptions if design else None)
     return ScenarioOutcome(scenario, design, run)
 
 
@@ -149,7 +150,8 @@ def check_scenario(scenario: Scenario, samples: int = 0, seed: int = 0,
     size = batch_size or default_batch_size(len(points), workers)
     options = dict(bounds=design.bounds if design else {}, workers=workers, batch_size=size,
                    timeout=timeout, progress=progress, unbounded=_unbounded(design),
-                   gain=design.gain if design else None)
+                   gain=design.gain if design else None,
+                   assumptions=design.assumptions if design else None)
     if scheduler is None and (workers == 1 or len(points) <= size):
         runs = check_points(scenario, points, **options)
     else:
@@ -160,7 +162,8 @@ def check_scenario(scenario: Scenario, samples: int = 0, seed: int = 0,
         worst = runs[box.soundness.worst]
         overrides = {k: v for k, v in worst.parameters.items() if k in scenario.plant.uncertain}
         (run,) = run_points(scenario, [overrides], options["bounds"], timeout=timeout,
-                            unbounded=options["unbounded"], gain=options["gain"])
+                            unbounded=options["unbounded"], gain=options["gain"],
+                            assumptions=options["assumptions"])
         box.worst = ScenarioOutcome(scenario, design, run)
     return box
 

@@ -26,13 +26,28 @@ from fmi_pd.children import Exit, Interrupted, run_in_children
 from fmi_pd.design import GainForm
 from fmi_pd.errors import InputError
 from fmi_pd.fmi import extraction_root, read_archive, set_extraction_root
-from fmi_pd.scenario.checks import CheckMonitor, CheckOutcome, evaluate_checks, failed_checks
-from fmi_pd.scenario.factories import build_loop, plant_fmus, scenario_fmu
+from fmi_pd.fmi import read_description
+from fmi_pd.scenario.checks import (
+    CheckMonitor,
+    CheckOutcome,
+    evaluate_checks,
+    failed_checks,
+    with_hypotheses,
+)
+from fmi_pd.scenario.factories import build_loop, plant_fmu_path, plant_fmus, scenario_fmu
 from fmi_pd.scenario.format import Scenario, load_scenario
+from fmi_pd.scenario.hypotheses import (
+    Assumptions,
+    HypothesisMonitor,
+    HypothesisPlan,
+    HypothesisResult,
+    held_hypotheses,
+    plan_hypotheses,
+)
 from fmi_pd.sim import FMUBlock, SimulationError, read_rows
 from fmi_pd.sim.results import RunEnd, result_dtype
 
-__all__ = ["RunResult", "RunsInterrupted", "run_scenario", "run_points", "run_batch",
+__all__ = ["RunResult", "Terms", "RunsInterrupted", "run_scenario", "run_points", "run_batch",
            "check_points", "run_box", "box_points", "batches", "scenario_fmus",
            "check_runnable", "DEFAULT_TIMEOUT", "SAMPLERS"]
 
@@ -49,10 +64,37 @@ class RunResult:
     bounds: Mapping[str, float] = field(default_factory=dict)
     ended: str | None = None  # an FMU ended the run before its stop time (not an error)
     notes: tuple[str, ...] = ()  # what the FMU blocks skipped (String outputs)
+    hypotheses: HypothesisResult | None = None  # Theorem 2's, when a check uses its bounds
 
     @property
     def passed(self) -> bool:
         return all(c.passed for c in self.checks)
+
+
+@dataclass(frozen=True)
+class Terms:
+    """What the runs of a scenario take from its design: the PD law's gain, the bounds of
+    the checks (``theorem2.e``, ``theorem2.de``), why there are none, and the hypotheses
+    the bounds rest on (held against every run whose checks use them)."""
+
+    bounds: Mapping[str, float] = field(default_factory=dict)
+    unbounded: str = "the scenario was not designed"
+    gain: GainForm | None = None
+    assumptions: Assumptions | None = None
+
+    def plan(self, scenario: Scenario, loop: Any) -> HypothesisPlan | None:
+        """The hypotheses on `loop`'s signals (None when no check uses Theorem 2's bounds
+        or the design gave none)."""
+        if self.assumptions is None or scenario.plant.ssp or not any(
+                isinstance(c.bound, str) and c.bound.startswith("theorem2.")
+                for c in scenario.checks):
+            return None
+        md = read_description(plant_fmu_path(scenario))
+        values = {v.name: float(v.start) for v in md.modelVariables
+                  if v.causality == "parameter" and isinstance(v.start, (int, float))}
+        values.update(scenario.plant.parameters)
+        values.update(scenario.plant_start)
+        return plan_hypotheses(scenario, self.assumptions, loop, values)
 
 
 
@@ -72,7 +114,8 @@ class RunsInterrupted(KeyboardInterrupt):
 def run_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, float] | None = None,
                  bounds: Mapping[str, float] | None = None,
                  unbounded: str = "the scenario was not designed",
-                 gain: GainForm | None = None, record_to: str | None = None) -> RunResult:
+                 gain: GainForm | None = None, record_to: str | None = None,
+                 assumptions: Assumptions | None = None) -> RunResult:
     """Simulate a scenario with some plant parameters overridden, and check the result.
 
     This runs in the calling process; :func:`run_points` runs each point in a child process
@@ -94,11 +137,16 @@ def run_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, float]
         The designed gain of the PD law (see :func:`~fmi_pd.scenario.factories.build_loop`).
     record_to : path, optional
         Keep the rows in this file as they come (:func:`~fmi_pd.sim.results.read_rows`).
+    assumptions : Assumptions, optional
+        The hypotheses of Theorem 2 the design's bounds rest on
+        (:attr:`DesignReport.assumptions`): each check of a ``theorem2.*`` bound says
+        whether they held (:mod:`fmi_pd.scenario.hypotheses`).
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     if overrides:
         scenario = scenario.with_parameters(overrides)
+    terms = Terms(dict(bounds or {}), unbounded, gain, assumptions)
     loop = build_loop(scenario, gain)
     error = early = None
     try:
@@ -110,12 +158,21 @@ def run_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, float]
         loop.close()
     why = early or (f"it stopped at t = {result['time'][-1]:.6g} on an error (below)"
                     if error is not None and len(result) else "")
-    checks = evaluate_checks(scenario, result, error is not None, bounds or {}, unbounded,
-                             early=why)
+    checks, held = _judged(scenario, terms, loop, result, error is not None, why)
     notes = tuple(n for block in loop.blocks.values() for n in getattr(block, "notes", ()))
     return RunResult(scenario=scenario.name, parameters=dict(scenario.plant.parameters),
-                     result=result, checks=checks, error=error, bounds=dict(bounds or {}),
-                     ended=early, notes=notes)
+                     result=result, checks=checks, error=error, bounds=dict(terms.bounds),
+                     ended=early, notes=notes, hypotheses=held)
+
+
+def _judged(scenario: Scenario, terms: Terms, loop: Any, result: np.ndarray, failed: bool,
+            early: str) -> tuple[tuple[CheckOutcome, ...], HypothesisResult | None]:
+    """A whole recorded run held against the checks and Theorem 2's hypotheses."""
+    checks = evaluate_checks(scenario, result, failed, terms.bounds, terms.unbounded,
+                             early=early)
+    plan = terms.plan(scenario, loop)
+    held = held_hypotheses(plan, result) if plan is not None and len(result) else None
+    return with_hypotheses(scenario, checks, held), held
 
 
 def _blame_non_finite(loop: Any, error: SimulationError) -> str:
@@ -163,16 +220,17 @@ def check_runnable(scenario: Scenario, gain: GainForm | None = None) -> None:
     build_loop(scenario, gain).validate()
 
 
-def _in_child(scenario: Scenario, overrides: Mapping[str, float], bounds: Mapping[str, float],
-              unbounded: str, gain: GainForm | None, rows: str, extractions: str) -> RunResult:
+def _in_child(scenario: Scenario, overrides: Mapping[str, float], terms: Terms, rows: str,
+              extractions: str) -> RunResult:
     """One point, in a child process: the rows go to the file `rows`, the verdicts back."""
     set_extraction_root(extractions)
-    run = run_scenario(scenario, overrides, bounds, unbounded, gain, record_to=rows)
+    run = run_scenario(scenario, overrides, terms.bounds, terms.unbounded, terms.gain,
+                       record_to=rows, assumptions=terms.assumptions)
     return replace(run, result=run.result[:0])  # the parent reads the rows from the file
 
 
-def _from_exit(scenario: Scenario, overrides: Mapping[str, float], bounds: Mapping[str, float],
-               unbounded: str, rows: Path, ended: Exit) -> RunResult:
+def _from_exit(scenario: Scenario, overrides: Mapping[str, float], terms: Terms, rows: Path,
+               ended: Exit) -> RunResult:
     """The result of one point from how its child ended and the rows it completed."""
     result, active = read_rows(rows) if rows.exists() else (np.zeros(0, [("time", float)]), None)
     if ended.ok:
@@ -185,13 +243,15 @@ def _from_exit(scenario: Scenario, overrides: Mapping[str, float], bounds: Mappi
              "timed out": f"timed out {ended.status} (wall clock); last completed time {last}",
              "interrupted": f"interrupted; last completed time {last}",
              "raised": str(ended.value)}[ended.kind]
+    held = None
     if len(result) and "time" in result.dtype.names and len(result.dtype.names) > 1:
-        checks = evaluate_checks(scenario, result, True, bounds, unbounded,
-                                 early=f"it stopped at t = {result['time'][-1]:.6g} ({ended.kind})")
+        checks, held = _judged(scenario, terms, build_loop(scenario, terms.gain), result, True,
+                               f"it stopped at t = {result['time'][-1]:.6g} ({ended.kind})")
     else:
         checks = failed_checks(scenario, error)
     return RunResult(scenario=scenario.name, parameters=dict(scenario.plant.parameters),
-                     result=result, checks=checks, error=error, bounds=dict(bounds))
+                     result=result, checks=checks, error=error, bounds=dict(terms.bounds),
+                     hypotheses=held)
 
 
 def run_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
@@ -199,7 +259,8 @@ def run_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
                timeout: float | None = None,
                progress: Callable[[int, int], None] | None = None,
                unbounded: str = "the scenario was not designed",
-               gain: GainForm | None = None) -> list[RunResult]:
+               gain: GainForm | None = None,
+               assumptions: Assumptions | None = None) -> list[RunResult]:
     """Run the scenario at each of `points` (parameter overrides), each in a child process.
 
     A point whose FMU crashes, calls ``_exit``, hangs past `timeout` or raises gets its own
@@ -212,12 +273,12 @@ def run_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
         On SIGINT or SIGTERM (every child ended), with every point's result so far.
     """
     check_runnable(scenario, gain)  # bad input is refused here (exit 2), before any child
-    bounds = dict(bounds or {})
+    terms = Terms(dict(bounds or {}), unbounded, gain, assumptions)
     timeout = scenario.timeout if timeout is None else timeout
     folder = Path(tempfile.mkdtemp(prefix="fmi-pd-runs-"))
     try:
         files = [folder / f"{i}.rows" for i in range(len(points))]
-        jobs = [(scenario, dict(p), bounds, unbounded, gain, str(f), str(extraction_root()))
+        jobs = [(scenario, dict(p), terms, str(f), str(extraction_root()))
                 for p, f in zip(points, files)]
         finished = [0]
 
@@ -230,9 +291,9 @@ def run_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
             exits = run_in_children(_in_child, jobs, workers=workers, timeout=timeout,
                                     done=done)
         except Interrupted as stop:
-            raise RunsInterrupted([_from_exit(scenario, p, bounds, unbounded, f, e)
+            raise RunsInterrupted([_from_exit(scenario, p, terms, f, e)
                                    for p, f, e in zip(points, files, stop.exits)]) from None
-        return [_from_exit(scenario, p, bounds, unbounded, f, e)
+        return [_from_exit(scenario, p, terms, f, e)
                 for p, f, e in zip(points, files, exits)]
     finally:
         shutil.rmtree(folder, ignore_errors=True)
@@ -247,22 +308,27 @@ def _plant_start(scenario: Scenario, overrides: Mapping[str, float]) -> dict[str
 def run_batch(scenario: Scenario, points: Sequence[Mapping[str, float]],
               bounds: Mapping[str, float] | None = None,
               unbounded: str = "the scenario was not designed",
-              gain: GainForm | None = None) -> list[RunResult]:
+              gain: GainForm | None = None,
+              assumptions: Assumptions | None = None) -> list[RunResult]:
     """Run the scenario at `points` in lockstep, in this process: one FMU instance per point,
     all stepped together (:meth:`~fmi_pd.sim.Loop.run_batch`); each point's verdicts come from
     the checks reduced online (:class:`~fmi_pd.scenario.checks.CheckMonitor`), so no rows
     are kept (:attr:`RunResult.result` is empty). A point whose FMU fails or ends the run
-    gets its own verdict; the others go on.
+    gets its own verdict; the others go on. Theorem 2's hypotheses are reduced online too
+    (:class:`~fmi_pd.scenario.hypotheses.HypothesisMonitor`).
     """
     bounds = dict(bounds or {})
+    terms = Terms(bounds, unbounded, gain, assumptions)
     loop = build_loop(scenario, gain)
     try:
         names = loop.signal_names()
         monitor = CheckMonitor(scenario, names, len(points), bounds, unbounded)
+        plan = terms.plan(scenario, loop)
+        held = HypothesisMonitor(plan, names, points) if plan is not None else None
+        columns, consume = _consumers([monitor] if held is None else [monitor, held])
         starts = {"plant": [_plant_start(scenario, p) for p in points]}
         run = loop.run_batch(scenario.stop_time, len(points), starts,
-                             columns=[names[i] for i in monitor.columns],
-                             consumer=monitor.consume)
+                             columns=[names[i] for i in columns], consumer=consume)
     finally:
         loop.close()
     stops = run.stops
@@ -271,6 +337,8 @@ def run_batch(scenario: Scenario, points: Sequence[Mapping[str, float]],
     early = [_early(stops[i], scenario.stop_time) if i in stops else ""
              for i in range(len(points))]
     outcomes = monitor.outcomes(failed, rows, early)
+    hypotheses = held.results() if held is not None else [None] * len(points)
+    outcomes = [with_hypotheses(scenario, o, h) for o, h in zip(outcomes, hypotheses)]
     empty = np.zeros(0, result_dtype(names))
     notes = tuple(n for block in loop.blocks.values() for n in getattr(block, "notes", ()))
     return [RunResult(scenario=scenario.name,
@@ -278,8 +346,24 @@ def run_batch(scenario: Scenario, points: Sequence[Mapping[str, float]],
                       checks=outcomes[i],
                       error=stops[i].describe() if i in stops and not stops[i].ended else None,
                       bounds=bounds, notes=notes,
-                      ended=early[i] if i in stops and stops[i].ended else None)
+                      ended=early[i] if i in stops and stops[i].ended else None,
+                      hypotheses=hypotheses[i])
             for i, p in enumerate(points)]
+
+
+def _consumers(monitors: Sequence[Any]) -> tuple[list[int], Callable]:
+    """The columns several online reductions read (in one order, ``time`` first) and one
+    consumer that hands each its own columns of every chunk."""
+    columns: list[int] = []
+    for monitor in monitors:
+        columns += [c for c in monitor.columns if c not in columns]
+    where = {c: i for i, c in enumerate(columns)}
+    picks = [np.array([where[c] for c in monitor.columns], dtype=np.intp) for monitor in monitors]
+
+    def consume(rows: np.ndarray, first: int, limits: np.ndarray) -> None:
+        for monitor, pick in zip(monitors, picks):
+            monitor.consume(rows[:, pick], first, limits)
+    return columns, consume
 
 
 def _early(stop: Any, stop_time: float) -> str:
@@ -289,11 +373,11 @@ def _early(stop: Any, stop_time: float) -> str:
     return f"it stopped at t = {stop.time:.6g} on an error (below)"
 
 
-def _batch_in_child(scenario: Scenario, points: list[dict[str, float]],
-                    bounds: Mapping[str, float], unbounded: str, gain: GainForm | None,
+def _batch_in_child(scenario: Scenario, points: list[dict[str, float]], terms: Terms,
                     extractions: str) -> list[RunResult]:
     set_extraction_root(extractions)
-    return run_batch(scenario, points, bounds, unbounded, gain)
+    return run_batch(scenario, points, terms.bounds, terms.unbounded, terms.gain,
+                     terms.assumptions)
 
 
 def batches(count: int, size: int) -> list[list[int]]:
@@ -306,7 +390,8 @@ def check_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
                  batch_size: int = 64, timeout: float | None = None,
                  progress: Callable[[int, int], None] | None = None,
                  unbounded: str = "the scenario was not designed",
-                 gain: GainForm | None = None, executor: Any = None) -> list[RunResult]:
+                 gain: GainForm | None = None, executor: Any = None,
+                 assumptions: Assumptions | None = None) -> list[RunResult]:
     """Verdicts at many points: batches of up to `batch_size` points run in lockstep
     (:func:`run_batch`), each batch in a child process.
 
@@ -326,6 +411,7 @@ def check_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
 
     check_runnable(scenario, gain)
     bounds = dict(bounds or {})
+    terms = Terms(bounds, unbounded, gain, assumptions)
     timeout = scenario.timeout if timeout is None else timeout
     executor = executor or LocalChildren(workers)
     results: list[RunResult | None] = [None] * len(points)
@@ -349,13 +435,12 @@ def check_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
     try:
         while queue:
             round_, queue[:] = list(queue), []
-            executor.run(scenario, [[dict(points[i]) for i in b] for b in round_], bounds,
-                         unbounded, gain, timeout,
-                         lambda k, ended: finished(round_[k], ended))
+            executor.run(scenario, [[dict(points[i]) for i in b] for b in round_], terms,
+                         timeout, lambda k, ended: finished(round_[k], ended))
         if alone:
             single = run_points(scenario, [points[i] for i in alone], bounds,
                                 workers=workers, timeout=timeout, unbounded=unbounded,
-                                gain=gain)
+                                gain=gain, assumptions=assumptions)
             for i, run in zip(alone, single):
                 results[i] = run
                 done[0] += 1
@@ -410,10 +495,12 @@ def run_box(scenario: Scenario, bounds: Mapping[str, float] | None = None, sampl
             seed: int = 0, workers: int | None = None,
             progress: Callable[[int, int], None] | None = None,
             unbounded: str = "the scenario was not designed",
-            gain: GainForm | None = None, timeout: float | None = None) -> list[RunResult]:
+            gain: GainForm | None = None, timeout: float | None = None,
+            assumptions: Assumptions | None = None) -> list[RunResult]:
     """Run at every point of :func:`box_points` (:func:`run_points`: each in a child process,
     `workers` at a time, one per core by default)."""
     points = box_points(scenario, samples, seed)
     workers = workers if workers is not None else min(len(points), os.cpu_count() or 1)
     return run_points(scenario, points, bounds, workers=workers, timeout=timeout,
-                      progress=progress, unbounded=unbounded, gain=gain)
+                      progress=progress, unbounded=unbounded, gain=gain,
+                      assumptions=assumptions)
