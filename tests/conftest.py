@@ -4,7 +4,9 @@
 * ``fmu3_dir``: the plants of :data:`helpers.versions.FMI3_MODELS` as FMI 3.0 FMUs;
 * ``plant_fmus_by_version``: FMI version (``"2.0"``, ``"3.0"``) -> model -> FMU;
 * ``fmi_version``: a test that takes it runs once per FMI version (ids ``fmi2``, ``fmi3``);
-  ``fmus`` is then that version's model -> FMU.
+  ``fmus`` is then that version's model -> FMU;
+* ``fault_fmus``: FMI version -> the fault-injection plant ``Faulty`` built from
+  ``tests/data/fault_plant/Faulty`` (it crashes, hangs, fails or outputs NaN on request).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from fmi_pd.build import build_fmu, builtin_models
+from helpers.paths import FAULT_PLANT
 from helpers.versions import FMI3_MODELS, FMI_VERSIONS
 
 
@@ -67,3 +70,11 @@ def fmus(plant_fmus_by_version: dict[str, dict[str, Path]], fmi_version: str
          ) -> dict[str, Path]:
     """Model identifier -> FMU of the FMI version under test."""
     return plant_fmus_by_version[fmi_version]
+
+
+@pytest.fixture(scope="session")
+def fault_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """FMI version -> the fault-injection plant FMU (``Faulty``), built once per session."""
+    _need_compiler()
+    return {version: build_fmu(FAULT_PLANT, tmp_path_factory.mktemp(f"faulty{version[0]}"),
+                               fmi_version=version) for version in ("2.0", "3.0")}

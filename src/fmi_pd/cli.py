@@ -88,7 +88,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     for check in run.checks:
         print(check.describe())
     if run.error:
-        print(f"fmi-pd: {run.error} (the {len(run.result)} rows before it are in {csv})",
+        print(f"fmi-pd: {run.error} (the {len(run.result)} rows it computed are in {csv})",
               file=sys.stderr)
     return EXIT_OK if outcome.passed else EXIT_FAILED
 

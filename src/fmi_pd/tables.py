@@ -95,6 +95,10 @@ class Table:
         """The :class:`InputError` ``file [table] key: message``."""
         return InputError(f"{self.where} {key}: {message}" if key else f"{self.where}: {message}")
 
+    def expected(self, key: str, what: str, value: Any) -> InputError:
+        """The :class:`InputError` ``file [table] key: must be WHAT, got VALUE``."""
+        return self.error(key, f"must be {what}, got {_shown(value)}")
+
     # -- structure --------------------------------------------------------------------
     def allow(self, keys: Iterable[str]) -> None:
         """Refuse any key not in `keys`, naming the first unknown one and the allowed ones."""

@@ -6,16 +6,14 @@ absent); the pythonfmu plants are built at test time from tests/data/pythonfmu_p
 
 from __future__ import annotations
 
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from fmi_pd.cli import main
 from fmi_pd.scenario.design_step import design_scenario
-from helpers.paths import PYTHONFMU_PLANTS, TEST_SCENARIOS, THIRD_PARTY
+from helpers.paths import TEST_SCENARIOS, THIRD_PARTY
+from helpers.pythonfmu_plants import build_pythonfmu
 
 needs_shared = pytest.mark.skipif(not THIRD_PARTY.is_dir(),
                                   reason="shared/third_party_fmus is not beside the clone")
@@ -37,17 +35,6 @@ def test_dymola_edrive_design_finds_the_sign_and_the_smallest_gain():
     assert report.g_min == pytest.approx(0.0025, rel=1e-6)
     assert report.feasible and report.worst_point["p"]["inertia.J"] == 0.0025
     assert report.e_bound is not None and report.e_bound > 0
-
-
-def _build(script: str, tmp_path: Path) -> Path:
-    pythonfmu = shutil.which("pythonfmu") or str(Path(sys.executable).parent / "pythonfmu")
-    if not Path(pythonfmu).exists():
-        pytest.skip("pythonfmu is not installed (pip install '.[test]')")
-    run = subprocess.run([pythonfmu, "build", "-f", str(PYTHONFMU_PLANTS / script),
-                          "-d", str(tmp_path)], capture_output=True, text=True)
-    assert run.returncode == 0, run.stderr
-    (fmu,) = tmp_path.glob("*.fmu")
-    return fmu
 
 
 LOOP = """
@@ -97,7 +84,7 @@ after = 1.0
 ])
 def test_pythonfmu_plant_simulates_and_checks_a_stated_bound(tmp_path, capsys, script, names, a,
                                                               G):
-    fmu = _build(script, tmp_path / "fmu")
+    fmu = build_pythonfmu(script, tmp_path / "fmu")
     u, y, dy = names
 
     def scenario(bound: float) -> Path:

@@ -109,3 +109,74 @@ def test_design_with_a_non_positive_a_is_refused(tmp_path, capsys):
     path = write_scenario(tmp_path, text, "app4_bad_a.toml")
     assert main(["design", str(path)]) == 2
     assert "[design] a: must be > 0" in capsys.readouterr().err
+
+
+# ------------------------------------------- every type error: exit 2, one line naming the key --
+
+_APP4 = SCENARIOS / "app4_a5.toml"
+_REGION = "region = { t = [0.0, 20.0], y = [[-2.0, 2.0]], dy = [[-2.0, 2.0]] }"
+
+
+def _region(**keys: str) -> tuple[str, str]:
+    given = {"t": "[0.0, 20.0]", "y": "[[-2.0, 2.0]]", "dy": "[[-2.0, 2.0]]", **keys}
+    return _REGION, f"region = {{ {', '.join(f'{k} = {v}' for k, v in given.items())} }}"
+
+
+# (scenario: "agv" or "app4", edit (old, new) of its text, extra arguments, where: the table and
+# key the one line must name)
+TYPE_ERRORS = {
+    "plant.parameters as a list": ("agv", ("parameters = { g0 = 0.0 }", "parameters = [1, 2]"),
+                                   [], r"\[plant\.parameters\]: must be a table"),
+    "plant.uncertain as a string": ("agv", ("uncertain = { M = [0.5, 1.5], K = [0.5, 3.5] }",
+                                            'uncertain = "M"'), [], r"\[plant\.uncertain\]: must be a table"),
+    "G a string": ("agv", ("G = 1.5", 'G = "three"'), [], r"\[blocks\.pd\] G"),
+    "G ragged": ("agv", ("G = 1.5", "G = [[1.0, 2.0], [3.0]]"), [], r"\[blocks\.pd\] G"),
+    "G nan": ("agv", ("G = 1.5", "G = nan"), [], r"\[blocks\.pd\] G"),
+    "sample_time a string": ("agv", ("G = 1.5", 'G = 1.5\nsample_time = "x"'), [],
+                             r"\[blocks\.pd\] sample_time"),
+    "sample_time negative": ("agv", ("G = 1.5", "G = 1.5\nsample_time = -0.01"), [],
+                             r"\[blocks\.pd\] sample_time: must be > 0"),
+    "a nan": ("agv", ("a = 5.0", "a = nan"), [], r"\[blocks\.pd\] a"),
+    "a a string": ("agv", ("a = 5.0", 'a = "5"'), [], r"\[blocks\.pd\] a"),
+    "design a nan": ("app4", ("a = 5.0\ng = 3.0", "a = nan\ng = 3.0"), [], r"\[design\] a"),
+    "design a a string": ("app4", ("a = 5.0\ng = 3.0", 'a = "5"\ng = 3.0'), [], r"\[design\] a"),
+    "region y a string": ("app4", _region(y='"big"'), [], r"\[design\.region\] y"),
+    "region t a string": ("app4", _region(t='"x"'), [], r"\[design\.region\] t"),
+    "region y one bound": ("app4", _region(y="[[-2.0]]"), [], r"\[design\.region\] y"),
+    "disturbance one bound": ("app4", ("rho_max = 60.0", "rho_max = 60.0\ndisturbance = { d = [1.0] }"),
+                              [], r"\[design\.disturbance\] d"),
+    "disturbance three bounds": ("app4", ("rho_max = 60.0",
+                                          "rho_max = 60.0\ndisturbance = { d = [-1.0, 0.0, 1.0] }"),
+                                 [], r"\[design\.disturbance\] d"),
+    "negative samples": ("agv", None, ["--samples", "-5"], r"--samples"),
+    "step longer than the run": ("agv", ("step = 1e-3", "step = 5.0"), [], r"\[scenario\] step"),
+    "stop_time 1e9": ("agv", ("stop_time = 3.0", "stop_time = 1e9"), [],
+                      r"\[scenario\] (step|stop_time): .*cannot be right"),
+    "step 1e-12": ("agv", ("step = 1e-3", "step = 1e-12"), [],
+                   r"\[scenario\] (step|stop_time): .*cannot be right"),
+    "n_rho 1e8": ("app4", ("rho_max = 60.0", "rho_max = 60.0\nn_rho = 1e8"), [],
+                  r"\[design\] n_rho"),
+    "n_rho 10**8": ("app4", ("rho_max = 60.0", "rho_max = 60.0\nn_rho = 100000000"), [],
+                    r"\[design\] n_rho: must be <="),
+    "a thousand unary minuses": ("agv", ('r = ["sin(t)"]', 'r = ["' + "-" * 1000 + 't"]'), [],
+                                 r"\[reference\] r: expression .*nested deeper than"),
+    "samples of the design": ("app4", ("rho_max = 60.0", "rho_max = 60.0\nsamples = 1e12"), [],
+                              r"\[design\] samples"),
+}
+
+
+@pytest.mark.parametrize("case", TYPE_ERRORS, ids=list(TYPE_ERRORS))
+def test_every_type_error_exits_2_with_one_line_naming_file_table_and_key(tmp_path, capsys, case):
+    kind, edit, extra, where = TYPE_ERRORS[case]
+    path = agv_scenario(tmp_path) if kind == "agv" else \
+        write_scenario(tmp_path, _APP4.read_text(), "app4.toml")
+    if edit is not None:
+        text = path.read_text()
+        assert edit[0] in text
+        path.write_text(text.replace(edit[0], edit[1], 1))
+    assert main(["check", str(path), "--workers", "1", *extra]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    if not extra:
+        assert err.startswith(f"fmi-pd: error: {path} "), err
+    assert re.search(where, err), err

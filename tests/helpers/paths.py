@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["TESTS", "ROOT", "SCENARIOS", "DATA", "TEST_SCENARIOS", "PYTHONFMU_PLANTS", "SHARED",
-           "THIRD_PARTY"]
+__all__ = ["TESTS", "ROOT", "SCENARIOS", "DATA", "TEST_SCENARIOS", "PYTHONFMU_PLANTS", "FAULT_PLANT",
+           "SHARED", "THIRD_PARTY"]
 
 #: The ``tests/`` folder and the checkout it belongs to.
 TESTS = Path(__file__).resolve().parents[1]
@@ -15,10 +15,12 @@ ROOT = TESTS.parent
 #: The scenarios that ship with the package (``scenarios/*.toml``).
 SCENARIOS = ROOT / "scenarios"
 
-#: Test data: scenarios of the tests only, and the pythonfmu plant scripts.
+#: Test data: scenarios of the tests only, the pythonfmu plant scripts, and the model folder
+#: of the fault-injection plant (model.toml + model.c for the plant framework).
 DATA = TESTS / "data"
 TEST_SCENARIOS = DATA / "scenarios"
 PYTHONFMU_PLANTS = DATA / "pythonfmu_plants"
+FAULT_PLANT = DATA / "fault_plant" / "Faulty"
 
 #: ``shared/`` beside the clone; ``third_party_fmus`` there holds FMUs exported by Dymola
 #: (tests that need them are skipped where it is absent).

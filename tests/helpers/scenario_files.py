@@ -1,10 +1,13 @@
-"""Scenario files for the tests: the AGV under the PD law of eq. 18, with one tracking check."""
+"""Scenario files for the tests: the AGV under the PD law of eq. 18, with one tracking check, and
+the same loop on the fault-injection plant (``tests/data/fault_plant/Faulty``)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
-__all__ = ["AGV", "write_scenario", "agv_scenario", "settles_scenario"]
+__all__ = ["AGV", "write_scenario", "agv_scenario", "settles_scenario", "FAULT_MODES",
+           "faulty_scenario"]
 
 #: ``{a}``, ``{G}`` and ``{bound}`` are the PD law's a and G and the check's bound.
 AGV = """
@@ -64,3 +67,24 @@ def settles_scenario(tmp_path: Path, threshold: float, bound: float) -> Path:
         f'\n[[check]]\nname = "settles"\nsignal = "pd.e"\nkind = "settles"\n'
         f'threshold = {threshold}\nbound = {bound}\n')
     return write_scenario(tmp_path, text, "settles.toml")
+
+
+#: The fault-injection plant's modes (its parameter ``mode``, see its model.toml).
+FAULT_MODES = {"none": 0, "error": 1, "segfault": 2, "hang": 3, "nan": 4, "exit": 5}
+
+
+def faulty_scenario(tmp_path: Path, fmu: Path, mode: str, t_fault: float = 0.5,
+                    M_fault: float = 0.0, name: str = "faulty.toml", stop_time: float = 1.0,
+                    step: float = 1e-3, head: str = "") -> Path:
+    """The AGV scenario on the fault-injection plant `fmu`: from `t_fault` on, and only where
+    M > `M_fault` (in the box: the vertices with M = 1.5 when it is 1.0), it fails as `mode`
+    says. `head` adds lines to ``[scenario]``."""
+    text = AGV.replace("{a}", "5.0").replace("{G}", "1.5").replace("{bound}", "0.1")
+    text = text.replace('fmu = "AGV"', f"fmu = {json.dumps(str(fmu))}")
+    text = text.replace("parameters = { g0 = 0.0 }",
+                        f"parameters = {{ mode = {FAULT_MODES[mode]}, t_fault = {t_fault}, "
+                        f"M_fault = {M_fault} }}")
+    text = text.replace("stop_time = 3.0\nstep = 1e-3",
+                        f"stop_time = {stop_time}\nstep = {step}\n{head}")
+    text = text.replace("after = 1.0", "after = 0.0")
+    return write_scenario(tmp_path, text, name)

@@ -24,7 +24,14 @@ import numpy as np
 
 from fmi_pd.errors import InputError
 
-__all__ = ["ParsedExpression", "parse_expression", "FUNCTIONS", "CONSTANTS"]
+__all__ = ["ParsedExpression", "parse_expression", "FUNCTIONS", "CONSTANTS", "MAX_LENGTH",
+           "MAX_DEPTH"]
+
+#: The longest expression text, and the deepest nesting of its syntax tree (each operator,
+#: call or parenthesized term is a level): deeper expressions are refused at parse time, since
+#: their evaluation would exhaust the stack during a run.
+MAX_LENGTH = 10_000
+MAX_DEPTH = 200
 
 
 def _min(*args):
@@ -69,14 +76,17 @@ class ParsedExpression:
 
 def _compile(node: ast.AST, text: str, allowed: frozenset[str], used: set[str]) -> Evaluator:
     def fail(message: str) -> InputError:
-        return InputError(f"expression {text!r}: {message}")
+        return InputError(f"expression {_quoted(text)}: {message}")
 
     if isinstance(node, ast.Expression):
         return _compile(node.body, text, allowed, used)
     if isinstance(node, ast.Constant):
         if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
-            raise fail(f"{node.value!r} is not a number")
-        value = float(node.value)
+            raise fail(f"{_quoted(node.value)} is not a number")
+        try:
+            value = float(node.value)
+        except OverflowError:
+            raise fail("a number too large for a float") from None
         return lambda env: value
     if isinstance(node, ast.Name):
         if node.id in CONSTANTS:
@@ -112,27 +122,45 @@ def _compile(node: ast.AST, text: str, allowed: frozenset[str], used: set[str]) 
     raise fail(f"{ast.unparse(node)!r} is not allowed (numbers, names, + - * / **, functions)")
 
 
+def _quoted(value: object) -> str:
+    """`value` for an error message, cut to a readable length."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _depth(tree: ast.AST) -> int:
+    """The depth of a syntax tree (without recursion, so any depth can be measured)."""
+    deepest, stack = 0, [(tree, 1)]
+    while stack:
+        node, depth = stack.pop()
+        deepest = max(deepest, depth)
+        stack.extend((child, depth + 1) for child in ast.iter_child_nodes(node))
+    return deepest
+
+
 def parse_expression(text: str, names: tuple[str, ...] = ("t",)) -> ParsedExpression:
     """Parse `text` into a :class:`ParsedExpression` over the variables `names`.
 
     Raises
     ------
     InputError
-        One line naming the problem: a syntax error, an unknown name or function.
+        One line naming the problem: a syntax error, an unknown name or function, a text
+        longer than :data:`MAX_LENGTH` or nested deeper than :data:`MAX_DEPTH`.
     """
     if not isinstance(text, str):
-        raise InputError(f"expression {text!r}: must be a string")
-    if len(text) > 10_000:
-        raise InputError("expression: longer than 10000 characters")
+        raise InputError(f"expression {_quoted(text)}: must be a string")
+    if len(text) > MAX_LENGTH:
+        raise InputError(f"expression {_quoted(text)}: longer than {MAX_LENGTH} characters")
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
-        raise InputError(f"expression {text!r}: syntax error at column {exc.offset}") from None
-    except (RecursionError, MemoryError):
-        raise InputError(f"expression {text[:40]!r}...: nested too deeply") from None
+        where = f" at column {exc.offset}" if exc.offset else ""
+        raise InputError(f"expression {_quoted(text)}: syntax error{where}") from None
+    except (ValueError, RecursionError, MemoryError):  # null bytes; the parser's own limits
+        raise InputError(f"expression {_quoted(text)}: not an expression (null bytes, or "
+                         f"nested too deeply)") from None
+    if _depth(tree) > MAX_DEPTH:
+        raise InputError(f"expression {_quoted(text)}: nested deeper than {MAX_DEPTH} levels")
     used: set[str] = set()
-    try:
-        evaluate = _compile(tree, text, frozenset(names), used)
-    except RecursionError:
-        raise InputError(f"expression {text[:40]!r}...: nested too deeply") from None
+    evaluate = _compile(tree, text, frozenset(names), used)
     return ParsedExpression(text=text, names=tuple(n for n in names if n in used), _evaluate=evaluate)

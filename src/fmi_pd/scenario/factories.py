@@ -8,15 +8,21 @@ from its ``type`` and keys, and the ``[connect]`` table.
 
 from __future__ import annotations
 
+import collections.abc
+import inspect
+import math
 import re
+import types
+import typing
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence, Union
 
 import numpy as np
 
 from fmi_pd.blocks import (
     BLOCK_TYPES,
     Expression,
+    GainSchedule,
     JacobianInverseGain,
     JacobianTransposeGain,
     ReferenceSignal,
@@ -41,6 +47,7 @@ from fmi_pd.plant import check_mapping
 from fmi_pd.scenario.expressions import parse_expression
 from fmi_pd.scenario.format import DesignSpec, ReferenceSpec, Scenario
 from fmi_pd.sim import FMUBlock, Loop
+from fmi_pd.tables import Table
 
 __all__ = ["build_loop", "scenario_fmu", "plant_fmu_path", "make_reference", "spec_gain"]
 
@@ -95,15 +102,16 @@ def make_reference(spec: ReferenceSpec, m: int):
     return reference
 
 
-def _gain(where: str, G: Any, m: int):
+def _gain(table: Table, G: Any, m: int):
+    """A PD law's ``G`` from the scenario: a table ``{form, g, m}`` is a Jacobian gain
+    schedule (eqs. 64, 65), a list of numbers a diagonal matrix, else as given."""
     if isinstance(G, Mapping):
-        form, g = G.get("form"), G.get("g")
-        if not isinstance(g, (int, float)):
-            raise InputError(f"{where} G: 'g' must be a number")
-        kinds = {"jacobian_transpose": JacobianTransposeGain, "jacobian_inverse": JacobianInverseGain}
-        if form not in kinds:
-            raise InputError(f"{where} G: 'form' must be one of {', '.join(kinds)}")
-        return kinds[form](float(g), m=int(G.get("m", m)))
+        kinds = {"jacobian_transpose": JacobianTransposeGain,
+                 "jacobian_inverse": JacobianInverseGain}
+        gain = Table(G, table.file, f"{table.name}.G")
+        gain.allow({"form", "g", "m"})
+        return kinds[gain.str("form", choices=kinds)](
+            gain.float("g"), m=gain.int("m", m, minimum=1, maximum=MAX_BLOCK_SIZE))
     if isinstance(G, list) and G and not isinstance(G[0], list):
         return np.diag(np.asarray(G, dtype=float))
     return G
@@ -122,62 +130,199 @@ def spec_gain(spec: DesignSpec, m: int) -> GainForm | None:
     return forms[spec.form]().scaled(spec.g)
 
 
-def _designed_pd(where: str, kwargs: dict[str, Any], scenario: Scenario,
+def _designed_pd(table: Table, kwargs: dict[str, Any], scenario: Scenario,
                  gain: GainForm | None) -> dict[str, Any]:
     """A PD law's keys in a scenario with a ``[design]``: ``G`` and ``a`` come from there."""
     for key in ("G", "a"):
         if key in kwargs:
-            raise InputError(f"{where} {key}: comes from [design] (form, g, a); do not restate "
-                             f"it here")
+            raise table.error(key, "comes from [design] (form, g, a); do not restate it here")
     gain = gain if gain is not None else spec_gain(scenario.design, scenario.plant.m)
     if gain is None:
-        raise InputError(f"{where} G: [design] gives no g and no design was run to find one")
-    return {**kwargs, "G": gain, "a": scenario.design.a, "m": kwargs.get("m", scenario.plant.m)}
+        raise table.error("G", "[design] gives no g and no design was run to find one")
+    return {"G": gain, "a": scenario.design.a, **({} if "m" in kwargs else {"m": scenario.plant.m})}
+
+
+# --------------------------------------------------- the keys of a [blocks.NAME] table --
+
+#: The largest vector size (``m``, ``r``) of a block: more cannot be right.
+MAX_BLOCK_SIZE = 1000
+_EXPRESSION = Callable[[float], float]  # given in a scenario as an expression of t
+_VECTOR, _MATRIX = Sequence[float], Sequence[Sequence[float]]
+_ARRAY = Union[float, _VECTOR, _MATRIX]  # a bare ``Sequence`` or an ``np.ndarray``
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) \
+        and math.isfinite(value)
+
+
+def _is_sequence(hint: Any) -> bool:
+    return hint is Sequence or typing.get_origin(hint) in (collections.abc.Sequence, list, tuple)
+
+
+def _accepts(value: Any, hint: Any) -> bool:
+    """Whether the TOML `value` can be given for a constructor argument of type `hint`."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint is Any:
+        return True
+    if origin in (Union, types.UnionType):
+        return any(_accepts(value, arg) for arg in args)
+    if hint is bool:
+        return isinstance(value, bool)
+    if hint is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if hint is float:
+        return _number(value)
+    if hint in (str, Path):
+        return isinstance(value, str)
+    if hint is np.ndarray or (hint is Sequence and not args):
+        return _accepts(value, _ARRAY)
+    if hint is GainSchedule:  # a table {form, g, m}, made a Jacobian gain by _gain
+        return isinstance(value, dict)
+    if origin is tuple and args and args[-1] is not Ellipsis:
+        return isinstance(value, list) and len(value) == len(args) and \
+            all(_accepts(v, a) for v, a in zip(value, args))
+    if _is_sequence(hint):
+        if not isinstance(value, list):
+            return False
+        rows = {len(v) for v in value if isinstance(v, list)}
+        return len(rows) <= 1 and all(_accepts(v, args[0] if args else Any) for v in value)
+    if origin is collections.abc.Mapping:
+        return isinstance(value, dict) and all(_accepts(v, args[1]) for v in value.values())
+    return hint == _EXPRESSION and isinstance(value, str)
+
+
+def _phrases(hint: Any) -> list[str]:
+    """What :func:`_accepts` accepts for `hint`, in words."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (Union, types.UnionType):
+        return [p for arg in args for p in _phrases(arg)]
+    if hint is np.ndarray or (hint is Sequence and not args):
+        return _phrases(_ARRAY)
+    if hint == _MATRIX:
+        return ["a matrix (equally long rows of finite numbers)"]
+    if origin is tuple and args and args[-1] is not Ellipsis:
+        return [f"a list of {len(args)} ({', '.join(_describe(a) for a in args)})"]
+    if _is_sequence(hint):
+        return [f"a list of {'strings' if args[0] is str else 'finite numbers'}"]
+    if origin is collections.abc.Mapping:
+        return [f"a table of name = {_describe(args[1])}"]
+    if origin is collections.abc.Callable:
+        return ["an expression of t (a string)" if hint == _EXPRESSION else
+                "a function (it cannot be given in a scenario)"]
+    return {bool: ["true or false"], int: ["an integer"], float: ["a finite number"],
+            str: ["a string"], GainSchedule: ["a table {form, g, m}"]}.get(hint, [])
+
+
+def _describe(hint: Any) -> str:
+    phrases = list(dict.fromkeys(_phrases(hint)))
+    return " or ".join([", ".join(phrases[:-1]), phrases[-1]] if len(phrases) > 1 else phrases)
+
+
+def _in_range(table: Table, name: str) -> None:
+    """Ranges of keys that mean the same in every block (each block checks its others)."""
+    if name == "sample_time":
+        table.float(name, positive=True)
+    elif name in ("m", "r"):
+        table.int(name, minimum=1, maximum=MAX_BLOCK_SIZE)
+    elif name == "seed":
+        table.int(name, minimum=0)
+
+
+def _arguments(table: Table, cls: type, kwargs: Mapping[str, Any],
+               supplied: Mapping[str, Any] | None = None, consumed: Sequence[str] = ()
+               ) -> dict[str, Any]:
+    """The constructor arguments of `cls` from a block table's `kwargs`, each checked against
+    the type hint of ``cls.__init__`` (expressions of t parsed), with the factory's own
+    `supplied` arguments added; `consumed` are keys of the table the factory read itself.
+
+    Raises
+    ------
+    InputError
+        ``file [blocks.NAME] key: ...`` for an unknown key, a value of the wrong type, out of
+        range, or a missing argument.
+    """
+    supplied = dict(supplied or {})
+    hints = typing.get_type_hints(cls.__init__)
+    parameters = {name: p for name, p in list(inspect.signature(cls.__init__).parameters.items())[1:]
+                  if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD) and name not in supplied}
+    table.allow(["type", *consumed, *parameters])
+    arguments = supplied
+    for name, value in kwargs.items():
+        hint = hints.get(name, Any)
+        if not _accepts(value, hint):
+            raise table.expected(name, _describe(hint), value)
+        if name in table:
+            _in_range(table, name)
+        if isinstance(value, str) and _EXPRESSION in (hint, *typing.get_args(hint)):
+            expr = _expression(table, name, value)
+            value = lambda t, expr=expr: float(expr(t=t))  # noqa: E731
+        arguments[name] = value
+    for name, parameter in parameters.items():
+        if parameter.default is parameter.empty and name not in arguments:
+            raise table.error(name, "missing")
+    return arguments
+
+
+def _expression(table: Table, key: str, text: str):
+    """`text` parsed (:func:`parse_expression`), its errors naming the table and key."""
+    try:
+        return parse_expression(text)
+    except InputError as exc:
+        raise table.error(key, str(exc)) from None
 
 
 def _block(name: str, table: Mapping[str, Any], scenario: Scenario,
            gain: GainForm | None = None):
-    where = f"{scenario.path} [blocks.{name}]"
+    """The block of the table ``[blocks.NAME]``, every key checked (:func:`_arguments`)."""
+    keys = Table(table, scenario.path, f"blocks.{name}")
     kwargs = {k: v for k, v in table.items() if k != "type"}
-    kind = table["type"]
-    if kind == "PDLaw" and scenario.design is not None:
-        kwargs = _designed_pd(where, kwargs, scenario, gain)
+    kind = keys.str("type")
     if kind == "FMU":
         fmu = kwargs.pop("fmu", None)
         if not isinstance(fmu, str):
-            raise InputError(f"{where}: 'fmu' must name an FMU file or a built-in plant")
+            raise keys.expected("fmu", "the name of an FMU file or of a built-in plant", fmu)
         path = scenario_fmu(scenario, fmu, f"[blocks.{name}] fmu")
-        if "jacobian" in kwargs:
-            kwargs["jacobian"] = tuple(kwargs["jacobian"])
-        return _construct(where, FMUBlock, {"fmu": path, **kwargs})
+        arguments = _arguments(keys, FMUBlock, kwargs, {"fmu": path}, ["fmu"])
+        if "jacobian" in arguments:
+            arguments["jacobian"] = tuple(arguments["jacobian"])
+        return _construct(keys, FMUBlock, arguments)
     if kind == "Expression":
         texts = kwargs.pop("expr", None)
         texts = [texts] if isinstance(texts, str) else texts
-        if not isinstance(texts, list) or not texts:
-            raise InputError(f"{where}: 'expr' must be an expression of t or a list of them")
-        exprs = [parse_expression(text) for text in texts]
-        names = kwargs.pop("names", ["y"] if len(exprs) == 1 else [f"y{i + 1}" for i in range(len(exprs))])
+        if not isinstance(texts, list) or not texts or \
+                not all(isinstance(t, str) for t in texts):
+            raise keys.expected("expr", "an expression of t or a list of them", texts)
+        exprs = [_expression(keys, "expr", text) for text in texts]
         single = len(exprs) == 1
         function = (lambda t: float(exprs[0](t=t))) if single else \
             (lambda t: [float(e(t=t)) for e in exprs])
-        return _construct(where, Expression, {"function": function, "names": names, **kwargs})
+        names = ["y"] if single else [f"y{i + 1}" for i in range(len(exprs))]
+        arguments = _arguments(keys, Expression, {"names": names, **kwargs},
+                               {"function": function}, ["expr"])
+        return _construct(keys, Expression, arguments)
     if kind not in BLOCK_TYPES:
-        raise InputError(f"{where}: unknown type {kind!r} (known: FMU, "
-                         f"{', '.join(sorted(BLOCK_TYPES))})")
-    if "G" in kwargs and not isinstance(kwargs["G"], GainForm):
-        kwargs["G"] = _gain(where, kwargs["G"], scenario.plant.m)
-    if isinstance(kwargs.get("reference"), str):
-        expr = parse_expression(kwargs["reference"])
-        kwargs["reference"] = lambda t: float(expr(t=t))
-    return _construct(where, BLOCK_TYPES[kind], kwargs)
+        raise keys.error("type", f"unknown type {kind!r} (known: FMU, "
+                                 f"{', '.join(sorted(BLOCK_TYPES))})")
+    cls = BLOCK_TYPES[kind]
+    supplied = _designed_pd(keys, kwargs, scenario, gain) \
+        if kind == "PDLaw" and scenario.design is not None else {}
+    arguments = _arguments(keys, cls, kwargs, supplied)
+    if "G" in kwargs:
+        arguments["G"] = _gain(keys, arguments["G"], arguments.get("m", scenario.plant.m))
+    return _construct(keys, cls, arguments)
 
 
-def _construct(where: str, cls, kwargs: Mapping[str, Any]):
+def _construct(table: Table, cls: type, kwargs: Mapping[str, Any]):
+    """``cls(**kwargs)``; what the constructor refuses is one line naming the table."""
     try:
         return cls(**kwargs)
-    except TypeError as exc:  # a key the block does not take
-        message = re.sub(r"^.*__init__\(\) ", "", str(exc))
-        raise InputError(f"{where}: {message}") from None
+    except InputError as exc:
+        raise table.error(None, str(exc)) from None
+    except (ValueError, TypeError, ArithmeticError, LookupError) as exc:
+        # the keys passed the type checks; the values do not fit together (shapes, sizes)
+        message = re.sub(r"^.*__init__\(\) ", "", str(exc)) or type(exc).__name__
+        raise table.error(None, f"{cls.__name__}: {' '.join(message.split())}") from None
 
 
 def _expand(loop: Loop, scenario: Scenario, port: str, inputs: bool) -> list[str]:

@@ -54,16 +54,19 @@ from typing import Any, Mapping
 
 from fmi_pd.errors import InputError
 from fmi_pd.plant.mapping import PlantMapping, mapping_from_table
+from fmi_pd.scenario.expressions import parse_expression
 from fmi_pd.tables import REQUIRED, Table, load_toml
 
 __all__ = ["Scenario", "Check", "DesignSpec", "ReferenceSpec", "load_scenario",
            "scenario_from_dict", "CHECK_KINDS", "REFERENCE_KINDS", "DESIGN_FORMS",
-           "MAX_STEPS", "MAX_SAMPLES", "MAX_RHO_POINTS"]
+           "MAX_STEPS", "MAX_SAMPLES", "MAX_RHO_POINTS", "DEFAULT_TIMEOUT"]
 
 #: ``max``: max over time <= bound; ``final``: the last value <= bound; ``diverges``: the max
 #: exceeds ``threshold`` (or the run stops); ``settles``: below ``threshold`` for good from a
 #: time <= bound [s] (a settling time, Remark 4).
 CHECK_KINDS = ("max", "final", "diverges", "settles")
+#: The wall-clock limit of one run when the scenario gives none (``[scenario] timeout``) [s].
+DEFAULT_TIMEOUT = 600.0
 REFERENCE_KINDS = ("expression", "bessel", "spline", "constant")
 DESIGN_FORMS = ("identity", "diagonal", "jacobian_transpose", "jacobian_inverse", "constant",
                 "nominal_inverse", "pseudo_inverse")
@@ -152,7 +155,7 @@ class Scenario:
     design: DesignSpec | None
     checks: tuple[Check, ...]
     paper_values: Mapping[str, float]
-    timeout: float = 600.0  # wall-clock limit of one run [s]
+    timeout: float = DEFAULT_TIMEOUT  # wall-clock limit of one run [s]
 
     @property
     def name(self) -> str:
@@ -189,6 +192,11 @@ def _reference(table: Table, m: int) -> ReferenceSpec:
             spec[key] = table.strings(key)
             if spec[key] and len(spec[key]) != m:
                 raise table.error(key, f"{len(spec[key])} expressions for m = {m}")
+            for text in spec[key]:  # refused here, not during a run
+                try:
+                    parse_expression(text)
+                except InputError as exc:
+                    raise table.error(key, str(exc)) from None
         if not spec["r"]:
             raise table.error("r", "missing (one expression of t per output)")
     elif kind in ("bessel", "spline"):
@@ -320,6 +328,7 @@ def scenario_from_dict(data: Mapping, path: Path) -> Scenario:
     plant = mapping_from_table(Table({k: v for k, v in plant_table.data.items()
                                       if k not in ("kind", "start")}, path, "plant"))
 
+    head.str("description", "")
     stop_time = head.float("stop_time", positive=True)
     step = head.float("step", positive=True)
     if step > stop_time:
@@ -351,7 +360,8 @@ def scenario_from_dict(data: Mapping, path: Path) -> Scenario:
         seed=head.int("seed", 0, minimum=0),
         plant=plant, plant_kind=kind, plant_start=start, reference=reference,
         blocks=_blocks(top), connect=dict(connect_table.data), design=design, checks=checks,
-        paper_values=paper_values)
+        paper_values=paper_values,
+        timeout=head.float("timeout", DEFAULT_TIMEOUT, positive=True))
 
 
 def load_scenario(path: str | Path) -> Scenario:

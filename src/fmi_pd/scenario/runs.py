@@ -27,7 +27,7 @@ from fmi_pd.errors import InputError
 from fmi_pd.fmi import extraction_root, read_archive, set_extraction_root
 from fmi_pd.scenario.checks import CheckOutcome, evaluate_checks, failed_checks
 from fmi_pd.scenario.factories import build_loop, plant_fmu_path, scenario_fmu
-from fmi_pd.scenario.format import Scenario, load_scenario
+from fmi_pd.scenario.format import DEFAULT_TIMEOUT, Scenario, load_scenario
 from fmi_pd.sim import FMUBlock, SimulationError, read_rows
 
 __all__ = ["RunResult", "RunsInterrupted", "run_scenario", "run_points", "run_box",
@@ -49,10 +49,6 @@ class RunResult:
     def passed(self) -> bool:
         return all(c.passed for c in self.checks)
 
-
-
-#: The wall-clock limit of one run when the scenario gives none (``[scenario] timeout``).
-DEFAULT_TIMEOUT = 600.0
 
 
 class RunsInterrupted(KeyboardInterrupt):
@@ -95,11 +91,12 @@ def run_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, float]
     if overrides:
         scenario = scenario.with_parameters(overrides)
     loop = build_loop(scenario, gain)
-    error = None
     try:
         result = loop.run(scenario.stop_time, record_to)
+        error = _non_finite_output(loop, result)
     except SimulationError as exc:
-        result, error = exc.result, _blame_non_finite(loop, exc)
+        result = exc.result
+        error = _non_finite_output(loop, result, exc) or str(exc)
     finally:
         loop.close()
     checks = evaluate_checks(scenario, result, error is not None, bounds or {}, unbounded)
@@ -107,10 +104,11 @@ def run_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, float]
                      result=result, checks=checks, error=error, bounds=dict(bounds or {}))
 
 
-def _blame_non_finite(loop: Any, error: SimulationError) -> str:
-    """The error's text, or, when an FMU output became NaN or infinite before the failure,
-    that output named (the failure is then only its consequence downstream)."""
-    result = error.result
+def _non_finite_output(loop: Any, result: np.ndarray,
+                       error: SimulationError | None = None) -> str | None:
+    """The first FMU output that became NaN or infinite, named (None if there is none): an
+    FMU that returns such a value with an OK status fails there, and a failure further down
+    the loop (`error`) is only its consequence."""
     fmu_columns = [f"{name}.{port}" for name, block in loop.blocks.items()
                    if isinstance(block, FMUBlock) for port in block.variable_outputs]
     first = None
@@ -119,18 +117,24 @@ def _blame_non_finite(loop: Any, error: SimulationError) -> str:
         if len(bad) and (first is None or bad[0] < first[0]):
             first = (int(bad[0]), column)
     if first is None:
-        return str(error)
+        return None
     row, column = first
     block, variable = column.split(".", 1)
-    value = result[column][row]
-    return (f"run stopped at t = {error.time:.17g}: FMU '{block}' output '{variable}' became "
-            f"{value} at t = {result['time'][row]:.17g} (then: {error})")
+    became = (f"FMU '{block}' output '{variable}' became {result[column][row]} at "
+              f"t = {result['time'][row]:.17g}")
+    if error is None:
+        return f"{became} (with an OK status; the run went on to its stop time)"
+    return f"run stopped at t = {error.time:.17g}: {became} (then: {error})"
+
+
+_INTERFACES = {"CS": "CoSimulation", "ME": "ModelExchange"}
 
 
 def scenario_fmus(scenario: Scenario) -> list[Path]:
     """Every FMU the scenario names (the plant and the FMU blocks), each through the archive
-    checks (:func:`~fmi_pd.fmi.read_archive`): a refused one raises here, before any run."""
-    paths = [plant_fmu_path(scenario)]
+    checks (:func:`~fmi_pd.fmi.read_archive`) and with a binary for this platform of the
+    interface it is run with: a refused one raises here, before any run."""
+    paths, kinds = [plant_fmu_path(scenario)], [scenario.plant_kind]
     for name, table in scenario.blocks.items():
         if table.get("type") == "FMU":
             fmu = table.get("fmu")
@@ -138,8 +142,11 @@ def scenario_fmus(scenario: Scenario) -> list[Path]:
                 raise InputError(f"{scenario.path} [blocks.{name}] fmu: must name an FMU file "
                                  f"or a built-in plant")
             paths.append(scenario_fmu(scenario, fmu, f"[blocks.{name}] fmu"))
-    for path in paths:
-        read_archive(path)
+            kinds.append(table.get("kind", "CS"))
+    for path, kind in zip(paths, kinds):
+        archive = read_archive(path)
+        if kind in _INTERFACES:  # another kind is refused with the block's keys
+            archive.require_binary(_INTERFACES[kind])
     return paths
 
 
@@ -170,7 +177,8 @@ def _from_exit(scenario: Scenario, overrides: Mapping[str, float], bounds: Mappi
     where = f" in block '{active}'" if active else ""
     error = {"died": f"the run's process died ({ended.status}){where}; last completed "
                      f"time {last}",
-             "timed out": f"timed out {ended.status} (wall clock); last completed time {last}",
+             "timed out": f"timed out {ended.status} (wall clock){where}; last completed time "
+                          f"{last}",
              "interrupted": f"interrupted; last completed time {last}",
              "raised": str(ended.value)}[ended.kind]
     if len(result) and "time" in result.dtype.names and len(result.dtype.names) > 1:
