@@ -190,9 +190,9 @@ def run_in_children(function: Callable, jobs: Sequence[tuple], *, workers: int =
                 running[process.sentinel] = _Job(index, process, receive, time.monotonic())
             listening = {job.connection: s for s, job in running.items() if job.listening}
             limit = None
-            if timeout is not None:  # waits of at most a day (the OS's limit is lower than a float's)
-                limit = min(86400.0, max(0.0, min(job.start + timeout for job in running.values())
-                                        - time.monotonic()))
+            if timeout is not None:  # at most a day per wait: the OS's limit is below a float's
+                limit = min(86400.0, max(0.0, min(j.start + timeout for j in running.values())
+                                         - time.monotonic()))
             for item in wait([*running, *listening], timeout=limit):
                 if item in listening:  # a result, or the end of the pipe
                     if listening[item] not in running:  # its process ended just before

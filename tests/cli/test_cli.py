@@ -3,13 +3,19 @@
 from __future__ import annotations
 
 import json
+import os
 import re
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
 
 from fmi_pd.cli import main
 from helpers.paths import SCENARIOS
-from helpers.scenario_files import agv_scenario, settles_scenario, write_scenario
+from helpers.processes import fmi_pd, peak_rss, run_processes, session_processes
+from helpers.scenario_files import agv_scenario, faulty_scenario, settles_scenario, write_scenario
 
 
 def test_check_over_the_box_passes_and_exits_0(tmp_path, capsys):
@@ -180,3 +186,76 @@ def test_every_type_error_exits_2_with_one_line_naming_file_table_and_key(tmp_pa
     if not extra:
         assert err.startswith(f"fmi-pd: error: {path} "), err
     assert re.search(where, err), err
+
+
+# ------------------------------------------------------------------------ output files --
+
+def test_two_runs_into_one_folder_leave_one_complete_csv(tmp_path):
+    """Two ``simulate`` processes write the same CSV at once: it ends up equal to one of the
+    two complete results (each is written to a temporary file and renamed into place)."""
+    folders = {}
+    for label, G in (("a", 1.5), ("b", 3.0)):  # two different runs of scenarios named "agv"
+        (tmp_path / label).mkdir()
+        folders[label] = agv_scenario(tmp_path / label, G=G)
+        folders[label].write_text(folders[label].read_text().replace("stop_time = 3.0",
+                                                                     "stop_time = 1.0"))
+        assert main(["simulate", str(folders[label]), "--out", str(tmp_path / f"ref_{label}")]) \
+            in (0, 1)
+    references = {(tmp_path / f"ref_{k}" / "agv.csv").read_bytes() for k in folders}
+    assert len(references) == 2
+    shared = tmp_path / "shared"
+    runs = [subprocess.Popen([sys.executable, "-m", "fmi_pd.cli", "simulate", str(path),
+                              "--out", str(shared)], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE) for path in folders.values()]
+    for run in runs:
+        _, err = run.communicate(timeout=120)
+        assert run.returncode in (0, 1), err
+    assert (shared / "agv.csv").read_bytes() in references
+    assert sorted(p.name for p in shared.iterdir()) == ["agv.csv", "agv.png"]  # no partial file
+
+
+def test_out_an_existing_file_exits_2_before_the_run(fault_fmus, tmp_path, capsys):
+    # the plant hangs: a run would last the whole --timeout
+    scenario = faulty_scenario(tmp_path, fault_fmus["2.0"], "hang", t_fault=0.0)
+    taken = tmp_path / "taken"
+    taken.write_text("mine")
+    start = time.monotonic()
+    assert main(["simulate", str(scenario), "--out", str(taken), "--timeout", "60"]) == 2
+    assert time.monotonic() - start < 5.0
+    assert f"--out {taken}: is a file, not a folder" in capsys.readouterr().err
+    assert taken.read_text() == "mine"
+
+
+def test_junit_a_folder_exits_2_before_the_run(fault_fmus, tmp_path, capsys):
+    scenario = faulty_scenario(tmp_path, fault_fmus["2.0"], "hang", t_fault=0.0)
+    start = time.monotonic()
+    assert main(["check", str(scenario), "--junit", str(tmp_path), "--timeout", "60"]) == 2
+    assert time.monotonic() - start < 5.0
+    assert f"--junit {tmp_path}: is a folder, not a file" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------- memory --
+
+def test_a_long_scenario_runs_without_allocating_its_rows_up_front(tmp_path):
+    """stop_time = 50000 s at 1 ms is 5e7 rows: allocated up front, the AGV's 8 columns would
+    take 3.2 GB. Interrupted a few seconds in, no process of the run has used more than a
+    small part of that, and the rows so far are kept in ``agv.incomplete.csv``."""
+    path = agv_scenario(tmp_path)
+    path.write_text(path.read_text().replace("stop_time = 3.0", "stop_time = 50000.0"))
+    run = fmi_pd(["simulate", str(path), "--out", "out"], tmp_path)
+    deadline = time.monotonic() + 60
+    while not run_processes(run.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(3.0)  # the run is under way
+    processes = [pid for pid, _, _ in session_processes(run.pid)]
+    peak = max(peak_rss(pid) for pid in processes)
+    (rows_file,) = (tmp_path / "tmp").glob("fmi-pd-runs-*/0.rows")  # where the child records
+    size = rows_file.stat().st_size
+    os.kill(run.pid, signal.SIGINT)
+    _, err = run.communicate(timeout=30)
+    assert run.returncode == 130, err
+    assert peak < 400 * 2**20, f"a process of the run peaked at {peak / 2**20:.0f} MiB"
+    assert size < 50 * 2**20, f"the rows file has {size / 2**20:.0f} MiB"  # chunk by chunk
+    rows = (tmp_path / "out" / "agv.incomplete.csv").read_text().splitlines()
+    assert rows[0].startswith('"time"') and len(rows) > 100  # header, rows of the first seconds
+    assert "interrupted" in err and "Traceback" not in err

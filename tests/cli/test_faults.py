@@ -5,7 +5,8 @@ The plant is the fault-injection FMU built from ``tests/data/fault_plant/Faulty`
 ``fault_fmus``): from ``t_fault = 0.5`` s on, and only where ``M > M_fault``, it segfaults,
 calls ``_Exit(3)``, returns an error status, hangs or makes an output NaN. Signals and process
 trees are tested on ``fmi-pd`` in a subprocess of its own session, with ``TMPDIR`` pointing at
-a folder of the test so that every temporary folder it made can be seen to be gone.
+a folder of the test so that every temporary folder it made can be seen to be gone
+(:mod:`helpers.processes`).
 """
 
 from __future__ import annotations
@@ -13,8 +14,6 @@ from __future__ import annotations
 import os
 import re
 import signal
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -25,46 +24,13 @@ from lxml import etree
 
 from fmi_pd.cli import main
 from fmi_pd.sim import read_csv
+from helpers.processes import fmi_pd, no_process_left, run_processes
 from helpers.pythonfmu_plants import build_pythonfmu
 from helpers.scenario_files import faulty_scenario, write_scenario
 
 STEP, T_FAULT = 1e-3, 0.5
 #: The rows a run that fails at T_FAULT completes: t = 0, 1 ms, ..., 499 ms.
 ROWS_BEFORE = np.arange(0.0, T_FAULT - STEP / 2, STEP)
-
-
-def _fmi_pd(args: list[str], tmp_path: Path) -> subprocess.Popen:
-    """``fmi-pd ARGS`` in a new session, with its own empty TMPDIR (``tmp_path / "tmp"``)."""
-    (tmp_path / "tmp").mkdir(exist_ok=True)
-    env = {**os.environ, "TMPDIR": str(tmp_path / "tmp")}
-    return subprocess.Popen([sys.executable, "-m", "fmi_pd.cli", *args], cwd=tmp_path, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-
-
-def _session(sid: int) -> list[tuple[int, str, int, str]]:
-    """The processes of session `sid` that are alive: (pid, state, parent, command line)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-            command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except OSError:  # it ended meanwhile
-            continue
-        state, parent, session = fields[0], int(fields[1]), int(fields[3])
-        if session == sid and state != "Z":
-            found.append((int(entry.name), state, parent, command))
-    return found
-
-
-def _no_process_left(sid: int, within: float) -> list:
-    """Wait up to `within` seconds for session `sid` to have no live process; what is left."""
-    deadline = time.monotonic() + within
-    while (left := _session(sid)) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    return left
 
 
 def _csv_times(path: Path) -> np.ndarray:
@@ -102,13 +68,13 @@ def test_simulate_in_a_process_of_its_own_leaves_no_temp_folder(fault_fmus, tmp_
     """The same as a command: exit 1, the line on stderr, and every temporary folder it made
     (the runs' rows ``fmi-pd-runs-*``, the extracted FMUs ``fmi-pd-fmus-*``) removed."""
     scenario = faulty_scenario(tmp_path, fault_fmus["2.0"], "segfault")
-    run = _fmi_pd(["simulate", str(scenario), "--out", "out"], tmp_path)
+    run = fmi_pd(["simulate", str(scenario), "--out", "out"], tmp_path)
     out, err = run.communicate(timeout=120)
     assert run.returncode == 1, err
     assert err.count("\n") == 1 and "process died (SIGSEGV) in block 'plant'" in err, err
     assert len(_csv_times(tmp_path / "out" / "faulty.csv")) == len(ROWS_BEFORE)
     assert list((tmp_path / "tmp").iterdir()) == []
-    assert _no_process_left(run.pid, 2.0) == []
+    assert no_process_left(run.pid, 2.0) == []
 
 
 def test_a_healthy_run_of_the_fault_plant_completes(fault_fmus, tmp_path, capsys):
@@ -229,14 +195,14 @@ def test_check_verdict_values_of_healthy_vertices_are_those_of_a_healthy_box(fau
 def test_a_hanging_plant_times_out_and_its_process_is_gone(fault_fmus, tmp_path):
     scenario = faulty_scenario(tmp_path, fault_fmus["2.0"], "hang")
     start = time.monotonic()
-    run = _fmi_pd(["simulate", str(scenario), "--out", "out", "--timeout", "2"], tmp_path)
+    run = fmi_pd(["simulate", str(scenario), "--out", "out", "--timeout", "2"], tmp_path)
     out, err = run.communicate(timeout=60)
     elapsed = time.monotonic() - start
     assert run.returncode == 1, err
     assert re.search(r"timed out after 2 s \(wall clock\) in block 'plant'; last completed "
                      r"time t = 0\.499", err), err
     assert 2.0 < elapsed < 20.0
-    assert _no_process_left(run.pid, 2.0) == []  # the hung child was killed, nothing is left
+    assert no_process_left(run.pid, 2.0) == []  # the hung child was killed, nothing is left
     np.testing.assert_allclose(_csv_times(tmp_path / "out" / "faulty.csv"), ROWS_BEFORE,
                                rtol=0, atol=1e-12)
     assert list((tmp_path / "tmp").iterdir()) == []
@@ -257,13 +223,11 @@ def test_a_signal_stops_check_within_2_s_with_no_orphan_and_incomplete_outputs(
         fault_fmus, tmp_path, number, group):
     # the vertices with M = 1.5 hang at t = 0.5 s; the two with M = 0.5 complete first
     scenario = faulty_scenario(tmp_path, fault_fmus["2.0"], "hang", M_fault=1.0)
-    run = _fmi_pd(["check", str(scenario), "--workers", "2", "--junit", "junit.xml"], tmp_path)
+    run = fmi_pd(["check", str(scenario), "--workers", "2", "--junit", "junit.xml"], tmp_path)
     children: set[int] = set()  # the run processes seen (children of the fork server)
     deadline = time.monotonic() + 60
     while len(children) < 4 and time.monotonic() < deadline and run.poll() is None:
-        processes = _session(run.pid)
-        servers = {pid for pid, _, _, command in processes if "forkserver" in command}
-        children |= {pid for pid, _, parent, _ in processes if parent in servers}
+        children |= set(run_processes(run.pid))
         time.sleep(0.05)
     assert len(children) == 4, "the four runs did not start"
     time.sleep(1.0)  # the hanging runs are past t = 0.5 s
@@ -274,7 +238,7 @@ def test_a_signal_stops_check_within_2_s_with_no_orphan_and_incomplete_outputs(
     assert time.monotonic() - start < 2.0
     assert run.returncode == 130, err
     assert "Traceback" not in err and "interrupted" in err, err
-    assert _no_process_left(run.pid, 2.0) == []
+    assert no_process_left(run.pid, 2.0) == []
     assert list((tmp_path / "tmp").iterdir()) == []
     root = etree.parse(str(tmp_path / "junit.xml")).getroot()
     assert root.find("properties/property").attrib == {"name": "incomplete",

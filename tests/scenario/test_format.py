@@ -1,10 +1,26 @@
 """The scenario format (``fmi_pd.scenario.format``): the shipped scenarios load and cite the
-paper."""
+paper; any other document loads or is refused with one line (property-based, hypothesis)."""
 
 from __future__ import annotations
 
-from fmi_pd.scenario.format import load_scenario
+import json
+import re
+from pathlib import Path
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from fmi_pd.errors import InputError
+from fmi_pd.scenario.format import (
+    _CHECK,
+    _DESIGN,
+    _REFERENCE,
+    _SCENARIO,
+    load_scenario,
+    scenario_from_dict,
+)
 from fmi_pd.scenario.reproduce import shipped_scenarios
+from fmi_pd.scenario.runs import check_runnable
 from helpers.paths import SCENARIOS
 
 
@@ -15,3 +31,73 @@ def test_every_shipped_scenario_loads():
         scenario = load_scenario(path)
         assert scenario.paper or scenario.title
         assert path.read_text().lstrip().startswith("#"), f"{path.name} must cite the paper first"
+
+
+# -------------------------------------------------------------------------------- fuzzing --
+# For any document, loading raises nothing but InputError (one line naming file, table, key).
+
+#: TOML's values: every scalar type it has, and arrays and tables of them.
+_SCALARS = st.one_of(st.booleans(), st.integers(-2**63, 2**63 - 1),
+                     st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=12),
+                     st.datetimes(), st.dates(), st.times())
+_VALUES = st.recursive(_SCALARS, lambda inner: st.lists(inner, max_size=4)
+                       | st.dictionaries(st.text(max_size=6), inner, max_size=3), max_leaves=8)
+#: Keys a scenario's tables have (valid somewhere), and some they do not.
+_KEYS = sorted({*_SCENARIO, *_REFERENCE, *_DESIGN, *_CHECK, "fmu", "kind", "u", "y", "dy", "d",
+                "parameters", "uncertain", "start", "feedthrough", "jacobian", "gravity", "t",
+                "type", "a", "G", "colour"})
+_TABLES = ["scenario", "plant", "reference", "blocks", "connect", "design", "check", "paper"]
+
+
+def _table(values=_VALUES) -> st.SearchStrategy:
+    return st.dictionaries(st.sampled_from(_KEYS), values, max_size=6)
+
+
+_DOCUMENTS = st.dictionaries(
+    st.sampled_from([*_TABLES, "other"]),
+    st.one_of(_table(), st.lists(_table(), max_size=2), _VALUES), max_size=8)
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(document=_DOCUMENTS)
+def test_any_document_loads_or_is_refused_with_an_input_error(document):
+    try:
+        scenario_from_dict(document, Path("fuzz.toml"))
+    except InputError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith("fuzz.toml")
+
+
+def _literal() -> st.SearchStrategy:
+    """TOML text of a value of any type."""
+    numbers = st.sampled_from(["0", "-5", "1e9", "1e-12", "1e308", "nan", "-inf", "+inf",
+                               "100000000", "3.0", "0.5", "2"])
+    simple = st.one_of(numbers, st.sampled_from(['"x"', '"five"', '""', "true", "false",
+                                                 "1979-05-27", "07:32:00", "[]", "{}"]),
+                       st.text(alphabet="abc019.-+e", max_size=6).map(json.dumps))
+    return st.recursive(simple, lambda inner: st.lists(inner, max_size=3).map(
+        lambda items: f"[{', '.join(items)}]") | st.lists(inner, min_size=1, max_size=2).map(
+        lambda items: "{ " + ", ".join(f"k{i} = {v}" for i, v in enumerate(items)) + " }"),
+        max_leaves=6)
+
+
+#: Shipped scenarios whose every key is mutated below (one per kind of content).
+_MUTATED = ["app4_a5.toml", "app3_a3_noise.toml", "app3_b1.toml", "app1_bjt_v0_1.toml",
+            "exA1.toml", "exA2.toml", "exA4_noise.toml", "exA5.toml", "exA6.toml"]
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(name=st.sampled_from(_MUTATED), data=st.data())
+def test_shipped_scenarios_with_values_of_any_type_load_or_are_refused(name, data, tmp_path_factory):
+    """A shipped scenario with the values of some keys replaced by values of any type loads
+    (and builds its loop, checking every block table) or is refused by an InputError."""
+    lines = (SCENARIOS / name).read_text().splitlines()
+    keyed = [i for i, line in enumerate(lines) if re.match(r'^\s*"?[\w.@]+"?\s*=', line)]
+    for i in data.draw(st.lists(st.sampled_from(keyed), min_size=1, max_size=3, unique=True)):
+        key = lines[i].split("=", 1)[0]
+        lines[i] = f"{key}= {data.draw(_literal())}"
+    path = tmp_path_factory.mktemp("fuzz") / name
+    path.write_text("\n".join(lines) + "\n")
+    try:
+        check_runnable(load_scenario(path))
+    except InputError as exc:
+        assert "\n" not in str(exc), str(exc)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import tracemalloc
+
 import numpy as np
 import pytest
 from fmpy.util import read_csv as fmpy_read_csv
@@ -81,3 +83,20 @@ def test_a_recorder_file_keeps_the_completed_rows_for_another_reader(tmp_path):
         recorder.close()
     finally:
         Recorder.CHUNK_ROWS = chunk
+
+
+def test_a_recorder_for_5e7_rows_allocates_one_chunk_at_a_time():
+    """stop_time = 50000 s at 1 ms: the rows of the whole run (3.2 GB for 8 columns) are not
+    allocated; the first row makes one chunk of CHUNK_ROWS rows."""
+    names = ["time", *(f"c{i}" for i in range(7))]
+    tracemalloc.start()
+    try:
+        recorder = Recorder(names, 50_000_000)
+        recorder.chunk(0)[0] = np.arange(8.0)
+        recorder.counter.value = 1
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    chunk_bytes = Recorder.CHUNK_ROWS * len(names) * 8
+    assert chunk_bytes <= peak < 2 * chunk_bytes + 2**20
+    assert recorder.result()["c6"].tolist() == [7.0]

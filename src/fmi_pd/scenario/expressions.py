@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import ast
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Callable
 
@@ -27,8 +28,8 @@ from fmi_pd.errors import InputError
 __all__ = ["ParsedExpression", "parse_expression", "FUNCTIONS", "CONSTANTS", "MAX_LENGTH",
            "MAX_DEPTH"]
 
-#: The longest expression text, and the deepest nesting of its syntax tree (each operator,
-#: call or parenthesized term is a level): deeper expressions are refused at parse time, since
+#: The longest expression text, and the deepest nesting of its brackets and of its syntax tree
+#: (each operator or call is a level): deeper expressions are refused at parse time, since
 #: their evaluation would exhaust the stack during a run.
 MAX_LENGTH = 10_000
 MAX_DEPTH = 200
@@ -138,6 +139,18 @@ def _depth(tree: ast.AST) -> int:
     return deepest
 
 
+def _bracket_depth(text: str) -> int:
+    """How deeply the brackets of `text` nest (parentheses make no level of the tree)."""
+    depth = deepest = 0
+    for character in text:
+        if character in "([{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif character in ")]}":
+            depth -= 1
+    return deepest
+
+
 def parse_expression(text: str, names: tuple[str, ...] = ("t",)) -> ParsedExpression:
     """Parse `text` into a :class:`ParsedExpression` over the variables `names`.
 
@@ -151,14 +164,20 @@ def parse_expression(text: str, names: tuple[str, ...] = ("t",)) -> ParsedExpres
         raise InputError(f"expression {_quoted(text)}: must be a string")
     if len(text) > MAX_LENGTH:
         raise InputError(f"expression {_quoted(text)}: longer than {MAX_LENGTH} characters")
+    if _bracket_depth(text) > MAX_DEPTH:
+        raise InputError(f"expression {_quoted(text)}: nested deeper than {MAX_DEPTH} levels")
     try:
-        tree = ast.parse(text.strip(), mode="eval")
+        with warnings.catch_warnings():  # "invalid decimal literal" and such: errors below
+            warnings.simplefilter("ignore", SyntaxWarning)
+            tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
         where = f" at column {exc.offset}" if exc.offset else ""
         raise InputError(f"expression {_quoted(text)}: syntax error{where}") from None
-    except (ValueError, RecursionError, MemoryError):  # null bytes; the parser's own limits
-        raise InputError(f"expression {_quoted(text)}: not an expression (null bytes, or "
-                         f"nested too deeply)") from None
+    except ValueError:  # null bytes
+        raise InputError(f"expression {_quoted(text)}: not an expression") from None
+    except (RecursionError, MemoryError):  # the parser's own limits, far deeper than ours
+        raise InputError(f"expression {_quoted(text)}: nested deeper than {MAX_DEPTH} "
+                         f"levels") from None
     if _depth(tree) > MAX_DEPTH:
         raise InputError(f"expression {_quoted(text)}: nested deeper than {MAX_DEPTH} levels")
     used: set[str] = set()

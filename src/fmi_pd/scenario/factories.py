@@ -4,6 +4,12 @@
 into a :class:`~fmi_pd.sim.Loop`: the plant (block ``plant``) from the ``[plant]`` mapping,
 the reference (block ``ref``) from ``[reference]`` (eq. 19, Remark 1), each ``[blocks.NAME]``
 from its ``type`` and keys, and the ``[connect]`` table.
+
+The keys of a ``[blocks.NAME]`` table are the arguments of its block's constructor, and each is
+checked against the constructor's signature and type hints before the block is made (a
+number is finite, a matrix has equal rows, an expression of t parses, an unknown key is named
+with the allowed ones); what the constructor itself refuses is reported the same way: one
+line naming the file, the table and the key, never a traceback.
 """
 
 from __future__ import annotations
@@ -49,7 +55,8 @@ from fmi_pd.scenario.format import DesignSpec, ReferenceSpec, Scenario
 from fmi_pd.sim import FMUBlock, Loop
 from fmi_pd.tables import Table
 
-__all__ = ["build_loop", "scenario_fmu", "plant_fmu_path", "make_reference", "spec_gain"]
+__all__ = ["build_loop", "scenario_fmu", "plant_fmu_path", "make_reference", "spec_gain",
+           "MAX_BLOCK_SIZE"]
 
 
 
@@ -260,7 +267,7 @@ def _arguments(table: Table, cls: type, kwargs: Mapping[str, Any],
         arguments[name] = value
     for name, parameter in parameters.items():
         if parameter.default is parameter.empty and name not in arguments:
-            raise table.error(name, "missing")
+            raise table.error(name, f"missing ({_describe(hints.get(name, Any)) or 'a value'})")
     return arguments
 
 
@@ -374,7 +381,11 @@ def build_loop(scenario: Scenario, gain: GainForm | None = None) -> Loop:
     if scenario.reference is not None:
         loop.add("ref", ReferenceSignal(make_reference(scenario.reference, plant.m), plant.m))
     for name, table in scenario.blocks.items():
-        loop.add(name, _block(name, table, scenario, gain))
+        block = _block(name, table, scenario, gain)
+        try:
+            loop.add(name, block)
+        except InputError as exc:  # its ports: names that repeat, say
+            raise InputError(f"{scenario.path} [blocks.{name}]: {exc}") from None
     for target, source in scenario.connect.items():
         targets = _expand(loop, scenario, target, inputs=True)
         sources = [p for s in ([source] if isinstance(source, str) else source)

@@ -145,7 +145,7 @@ def scenario_fmus(scenario: Scenario) -> list[Path]:
             kinds.append(table.get("kind", "CS"))
     for path, kind in zip(paths, kinds):
         archive = read_archive(path)
-        if kind in _INTERFACES:  # another kind is refused with the block's keys
+        if isinstance(kind, str) and kind in _INTERFACES:  # other kinds: refused by the block
             archive.require_binary(_INTERFACES[kind])
     return paths
 
