@@ -7,6 +7,8 @@
   ``fmus`` is then that version's model -> FMU;
 * ``cart_fmus``: FMI version -> the test plant ``Cart`` (:mod:`helpers.feature_fmus`);
   ``cart`` is that of the version under test.
+* ``fault_fmus``: FMI version -> the fault-injection plant ``Faulty`` built from
+  ``tests/data/plant_models/Faulty`` (it crashes, hangs, fails or outputs NaN on request).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import pytest
 
 from fmi_pd.build import build_fmu, builtin_models
 from helpers.feature_fmus import CART
+from helpers.paths import FAULT_PLANT
 from helpers.versions import FMI3_MODELS, FMI_VERSIONS
 
 
@@ -86,3 +89,11 @@ def cart_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 def cart(cart_fmus: dict[str, Path], fmi_version: str) -> Path:
     """The Cart test plant of the FMI version under test."""
     return cart_fmus[fmi_version]
+
+
+@pytest.fixture(scope="session")
+def fault_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """FMI version -> the fault-injection plant FMU (``Faulty``), built once per session."""
+    _need_compiler()
+    return {version: build_fmu(FAULT_PLANT, tmp_path_factory.mktemp(f"faulty{version[0]}"),
+                               fmi_version=version) for version in ("2.0", "3.0")}

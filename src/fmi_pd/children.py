@@ -17,6 +17,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import threading
 import time
 from dataclasses import dataclass
 from multiprocessing.connection import wait
@@ -24,7 +25,8 @@ from typing import Any, Callable, Sequence
 
 from fmi_pd.errors import FmiPdError
 
-__all__ = ["Exit", "Interrupted", "run_in_children", "signal_name", "terminate_on_sigterm"]
+__all__ = ["Exit", "Interrupted", "run_in_children", "signal_name", "terminate_on_sigterm",
+           "kill_tree"]
 
 #: Modules the fork server imports once, so that children start with them loaded.
 PRELOAD = ["fmi_pd.scenario.runs"]
@@ -106,6 +108,7 @@ def _child(function: Callable, args: tuple, connection: Any, environment: dict,
            folder: str) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_parent()
     try:  # the parent's environment and folder now, not the fork server's from its start
         os.environ.clear()
         os.environ.update(environment)
@@ -122,6 +125,57 @@ def _child(function: Callable, args: tuple, connection: Any, environment: dict,
             connection.send(("raised", f"the child's result could not be sent back: {exc}", 1))
     finally:
         connection.close()
+
+
+def _die_with_parent() -> None:
+    """Kill this child as soon as the process that started it is gone, even while it is
+    stuck in an FMU's C code (the watching thread runs while ctypes has released the GIL).
+
+    A child's parent is the fork server, not the process that asked for it, so
+    ``PR_SET_PDEATHSIG`` cannot do this; :func:`multiprocessing.parent_process`'s sentinel
+    is the pipe from the asking process and ends when that process does. Without this, a
+    run of a Dask worker that is itself killed would go on, orphaned, until its FMU returns.
+    """
+    parent = multiprocessing.parent_process()
+    if parent is None or parent.sentinel is None:
+        return
+
+    def watch() -> None:
+        wait([parent.sentinel])
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="fmi-pd parent watch", daemon=True).start()
+
+
+def kill_tree(pid: int, from_level: int = 0) -> None:
+    """SIGKILL the processes of the tree below `pid` from `from_level` down: 0 is `pid`
+    itself, 1 its children, 2 their children, ... (Linux: read from ``/proc``; elsewhere
+    `pid` alone, at level 0). A fork server outlives the process that started it while its
+    children run (each holds its liveness pipe), so ending a process whose children may be
+    busy in an FMU means ending them too."""
+    parents: dict[int, list[int]] = {}
+    try:
+        for entry in os.listdir("/proc"):
+            if entry.isdigit():
+                try:
+                    with open(f"/proc/{entry}/stat") as stream:
+                        parent = int(stream.read().rsplit(")", 1)[1].split()[1])
+                except (OSError, IndexError, ValueError):
+                    continue
+                parents.setdefault(parent, []).append(int(entry))
+    except OSError:
+        pass
+    tree, todo = [], [(pid, 0)]
+    while todo:
+        current, level = todo.pop()
+        tree.append((current, level))
+        todo += [(child, level + 1) for child in parents.get(current, [])]
+    for member, level in reversed(tree):  # the leaves first: none is left to be re-parented
+        if level >= from_level:
+            try:
+                os.kill(member, signal.SIGKILL)
+            except OSError:
+                pass
 
 
 def _end(process: Any) -> None:
@@ -190,9 +244,9 @@ def run_in_children(function: Callable, jobs: Sequence[tuple], *, workers: int =
                 running[process.sentinel] = _Job(index, process, receive, time.monotonic())
             listening = {job.connection: s for s, job in running.items() if job.listening}
             limit = None
-            if timeout is not None:
-                limit = max(0.0, min(job.start + timeout for job in running.values())
-                            - time.monotonic())
+            if timeout is not None:  # at most a day per wait: the OS's limit is below a float's
+                limit = min(86400.0, max(0.0, min(j.start + timeout for j in running.values())
+                                         - time.monotonic()))
             for item in wait([*running, *listening], timeout=limit):
                 if item in listening:  # a result, or the end of the pipe
                     if listening[item] not in running:  # its process ended just before

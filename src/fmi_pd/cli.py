@@ -93,7 +93,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if run.ended:
         print(f"{run.ended}: the run ended there (its {len(run.result)} rows are in {csv})")
     if run.error:
-        print(f"fmi-pd: {run.error} (the {len(run.result)} rows before it are in {csv})",
+        print(f"fmi-pd: {run.error} (the {len(run.result)} rows it computed are in {csv})",
               file=sys.stderr)
     return EXIT_OK if outcome.passed else EXIT_FAILED
 

@@ -108,10 +108,14 @@ def test_app4_within_theorem2_bounds():
     for a in (5, 10, 20):
         design = design_scenario(SCENARIOS / f"app4_a{a}.toml")
         rho1[a] = design.rho1
-        result = run(f"app4_a{a}", bounds_of(design))
+        result = run_scenario(scenario(f"app4_a{a}"), bounds=design.bounds,
+                              assumptions=design.assumptions)
         print(f"\napp4_a{a}: g_min = {design.g_min:.4f}, rho1 = {design.rho1:.4f}, "
               f"rho2 = {design.rho2:.4g}")
         assert_checks_pass(result)
+        theorem2 = [c for c in result.checks if c.applies is not None]
+        assert len(theorem2) == 2 and all(c.applies for c in theorem2), \
+            [c.describe() for c in theorem2]  # Theorem 2 applies: all its hypotheses held
     # rho1 ~ 1/a (issue 3): the bound rho1/a on |e| ~ 1/a^2, like the simulated errors
     assert rho1[5] / rho1[10] == pytest.approx(2.0, rel=0.1)
     assert rho1[5] / rho1[20] == pytest.approx(4.0, rel=0.1)
@@ -378,6 +382,14 @@ def test_exA6_is_eq18_with_the_smallest_gain_and_within_theorem2(a6_design):
     assert a6_design.feasible
     assert a6_design.g_min == pytest.approx(s.paper_values["design:g_min"].value, rel=1e-6)
     assert_checks_pass(run("exA6", bounds_of(a6_design)))
+    # the plant gets the PWM's pulses, not the law of eq. 18: Theorem 2 does not back the
+    # bound, and the verdict says so (the checks require no hypotheses: the bound decides)
+    held = run_scenario(s, bounds=a6_design.bounds, assumptions=a6_design.assumptions)
+    theorem2 = [c for c in held.checks if c.applies is not None]
+    assert len(theorem2) == 2 and all(c.passed and c.applies is False for c in theorem2)
+    assert all(c.theorem.startswith("the plant's input u is pwm.y, not the PD law's u: they differ by")
+               for c in theorem2), [c.theorem for c in theorem2]
+    assert all("but not guaranteed" in c.describe() for c in theorem2)
     coarse = run("exA6_t01", bounds_of(a6_design))
     assert_checks_pass(coarse)
     # at T = 0.1 the PWM'd loop is no longer within the bound of the continuous law

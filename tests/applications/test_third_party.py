@@ -37,10 +37,6 @@ def test_dymola_edrive_design_finds_the_sign_and_the_smallest_gain():
     assert report.e_bound is not None and report.e_bound > 0
 
 
-def _build(script: str, tmp_path: Path) -> Path:
-    return build_pythonfmu(script, tmp_path)
-
-
 LOOP = """
 # PD law of eq. 18 on a pythonfmu plant (Co-Simulation only)
 [scenario]
@@ -88,7 +84,7 @@ after = 1.0
 ])
 def test_pythonfmu_plant_simulates_and_checks_a_stated_bound(tmp_path, capsys, script, names, a,
                                                               G):
-    fmu = _build(script, tmp_path / "fmu")
+    fmu = build_pythonfmu(script, tmp_path / "fmu")
     u, y, dy = names
 
     def scenario(bound: float) -> Path:

@@ -21,13 +21,13 @@ from typing import Callable
 
 import pytest
 
-from helpers.paths import DATA, PYTHONFMU_PLANTS
+from helpers.paths import PYTHONFMU_PLANTS, TEST_PLANT_MODELS
 
 __all__ = ["CART", "build_pythonfmu", "edited", "structural_dimensions", "alias_of_beyond",
            "event_indicator", "scheduled_only"]
 
 #: The model folder of the test plant with every feature.
-CART = DATA / "plant_models" / "Cart"
+CART = TEST_PLANT_MODELS / "Cart"
 
 
 def build_pythonfmu(script: str, out: Path) -> Path:

@@ -1,219 +1,216 @@
-"""A plant of several FMUs from an SSP (``[plant] ssp``), against the same loop written with
-``[blocks]`` and ``[connect]``; how its names resolve and what is refused.
-
-The system is the Dymola e-drive of ``shared/third_party_fmus`` (README there): the motor
-electrics ``emachine`` drive the mechanics ``edrive``, the ``stimuli`` load it; the PD law of
-eq. 18 sets the motor voltage. fmi-pd wrote one SSP (:func:`helpers.ssp_files.edrive_ssp`:
-an archive, the rotor inertia in a ``.ssv``); the other is a folder in the style of other
-tools (:func:`helpers.ssp_files.edrive_ssd_folder`: the system's own connectors ``U``,
-``angle``, ``speed``, the ``.ssv`` under ``resources/``).
-"""
+"""From block tables to blocks (``fmi_pd.scenario.factories``): every key of a
+``[blocks.NAME]`` table is checked against the block's constructor (its signature and type
+hints) and refused with one line naming the file, the table and the key; whatever a table
+holds, building its loop raises nothing but InputError (property-based, hypothesis)."""
 
 from __future__ import annotations
 
-import zipfile
+import collections.abc
+import inspect
+import re
+import types
+import typing
+from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
-from helpers.paths import THIRD_PARTY
-from helpers.scenario_files import write_scenario
-from helpers.ssp_files import EDRIVE_J, edrive_ssd_folder, edrive_ssp
-
+from fmi_pd.blocks import BLOCK_TYPES
 from fmi_pd.errors import InputError
-from fmi_pd.scenario.design_step import design_scenario
-from fmi_pd.scenario.factories import build_loop, plant_columns
-from fmi_pd.scenario.format import load_scenario
-from fmi_pd.scenario.runs import check_runnable, run_scenario
+from fmi_pd.scenario.factories import MAX_BLOCK_SIZE, build_loop
+from fmi_pd.scenario.format import scenario_from_dict
+from fmi_pd.sim import FMUBlock
 
-pytestmark = pytest.mark.skipif(not THIRD_PARTY.is_dir(),
-                                reason="shared/third_party_fmus is not beside the clone")
+_PLANT = {"fmu": "AGV", "u": ["u"], "d": ["d"], "y": ["y"], "dy": ["dy"]}
 
-HEAD = """
-[scenario]
-title = "Dymola e-drive, PD law on the motor voltage"
-stop_time = 1.0
-step = 1e-3
-
-[reference]
-kind = "bessel"
-times = [0.0, 0.2, 1.2, 3.0]
-values = [[0.0], [0.0], [10.0], [10.0]]
-omega_b = 10.0
-
-[blocks.pd]
-type = "PDLaw"
-a = 20.0
-G = 0.4
-"""
-
-FROM_SSP = HEAD + """
-[plant]
-ssp = "edrive.ssp"
-u = ["emachine.U"]
-d = ["edrive.M_B"]
-y = ["edrive.phiA"]
-dy = ["edrive.wA"]
-
-[connect]
-"pd.r" = "ref.r"
-"pd.dr" = "ref.dr"
-"pd.y" = "plant.@y"
-"pd.dy" = "plant.@dy"
-"plant.@u" = "pd.u"
-"""
-
-# The same loop by hand: the mechanics as the plant, the other two as FMU blocks.
-BY_HAND = HEAD + f"""
-[plant]
-fmu = "{THIRD_PARTY / 'edrive_mass.fmu'}"
-u = ["M_A"]
-d = ["M_B"]
-y = ["phiA"]
-dy = ["wA"]
-parameters = {{ "inertia.J" = {EDRIVE_J!r} }}
-
-[blocks.emachine]
-type = "FMU"
-fmu = "{THIRD_PARTY / 'emachine_model.fmu'}"
-
-[blocks.stimuli]
-type = "FMU"
-fmu = "{THIRD_PARTY / 'stimuli_model.fmu'}"
-
-[connect]
-"pd.r" = "ref.r"
-"pd.dr" = "ref.dr"
-"pd.y" = "plant.@y"
-"pd.dy" = "plant.@dy"
-"emachine.U" = "pd.u"
-"emachine.w" = "plant.wA"
-"emachine.phi" = "plant.phiA"
-"plant.M_A" = "emachine.M"
-"plant.M_B" = "stimuli.M_load"
-"""
-
-# The folder SSP names the plant through its system's connectors.
-FROM_FOLDER = FROM_SSP.replace('ssp = "edrive.ssp"', 'ssp = "edrive_folder"').replace(
-    'u = ["emachine.U"]', 'u = ["U"]').replace('y = ["edrive.phiA"]', 'y = ["angle"]').replace(
-    'dy = ["edrive.wA"]', 'dy = ["speed"]')
+#: A valid table of every block type a scenario can build (ModelCompensation, LinearizingLaw
+#: and ReferenceSignal take functions, which a scenario cannot give).
+VALID = {
+    "Constant": {"values": [1.0, 2.0], "names": ["a", "b"]},
+    "Expression": {"expr": ["sin(t)", "t"], "sample_time": 0.01},
+    "PiecewiseLinear": {"times": [0.0, 1.0], "values": [[0.0], [1.0]]},
+    "ReferenceFilter": {"coefficients": [2.0, 3.0, 4.0]},
+    "PDLaw": {"a": 5.0, "G": [[1.0, 0.0], [0.0, 2.0]], "compensation": True},
+    "Gain": {"K": [[1.0, 2.0]], "m": 2},
+    "Sum": {"terms": {"r": 1.0, "y": -1.0}, "m": 3, "output": "e"},
+    "ZeroOrderHold": {"T": 0.01},
+    "RealDerivative": {"tau": 0.1, "initial": 0.5},
+    "UniformNoise": {"amplitude": [0.1, 0.2], "m": 2, "seed": 3},
+    "PWM": {"period": 0.01, "u_max": 10.0, "quantize": False},
+    "DCMotor": {"R": 1.0, "L": 0.1},
+    "InverseDynamicsPID": {"Kp": 3.0, "sample_time": 0.01},
+    "FeedbackLinearizationLaw": {"g0": 5.0},
+    "OneStepMPC": {"T": 0.1, "reference": "sin(t)", "A": [[0.0, 1.0], [0.0, -2.0]]},
+    "SignLaw": {"amplitude": 2.0},
+    "Impedance": {"Ka": [[2.0, 0.0], [0.0, 2.0]], "Ke": 5.0, "m": 2},
+    "InversionScheme": {"a": 10.0, "q0": [0.0, 1.0]},
+    "FMU": {"fmu": "BJTBias", "kind": "ME", "outputs": [], "jacobian": [["c1", "c2"], ["v1", "v2"]]},
+}
 
 
-@pytest.fixture()
-def scenarios(tmp_path):
-    edrive_ssp(tmp_path / "edrive.ssp")
-    edrive_ssd_folder(tmp_path / "edrive_folder")
-    return {name: load_scenario(write_scenario(tmp_path, text, f"{name}.toml"))
-            for name, text in (("ssp", FROM_SSP), ("hand", BY_HAND), ("folder", FROM_FOLDER))}
+def _scenario(blocks: dict) -> object:
+    return scenario_from_dict({"scenario": {"stop_time": 1.0, "step": 1e-3}, "plant": _PLANT,
+                               "blocks": blocks}, Path("s.toml"))
 
 
-def test_a_plant_from_an_ssp_runs_as_the_same_loop_written_by_hand(scenarios):
-    runs = {name: run_scenario(s).result for name, s in scenarios.items()}
-    hand = runs["hand"]
-    for name in ("ssp", "folder"):
-        got = runs[name]
-        assert len(got) == len(hand) == 1001
-        for mine, theirs in (("edrive.phiA", "plant.phiA"), ("edrive.wA", "plant.wA"),
-                             ("emachine.M", "emachine.M"), ("emachine.I", "emachine.I"),
-                             ("pd.u", "pd.u"), ("pd.e", "pd.e")):
-            np.testing.assert_array_equal(got[mine], hand[theirs], err_msg=f"{name}: {mine}")
-    assert float(np.max(np.abs(hand["plant.phiA"]))) > 1.0  # the loop moves the drive
+def _refused(table: dict) -> str:
+    with pytest.raises(InputError) as refusal:
+        build_loop(_scenario({"b": table}))
+    message = str(refusal.value)
+    assert "\n" not in message and message.startswith("s.toml [blocks.b"), message
+    return message
 
 
-def test_the_components_are_blocks_with_the_ssps_parameter_values(scenarios):
-    for name in ("ssp", "folder"):
-        loop = build_loop(scenarios[name])
-        assert [n for n in loop.blocks] == ["emachine", "edrive", "stimuli", "ref", "pd"]
-        assert loop.blocks["edrive"].start_values == {"inertia.J": EDRIVE_J}
-        assert loop.sources[("edrive", "M_A")] == ("emachine", "M")
-        assert loop.sources[("emachine", "U")] == ("pd", "u")
-        assert loop.sources[("pd", "y")] == ("edrive", "phiA")
-    assert plant_columns(scenarios["folder"], ["angle"]) == ["edrive.phiA"]
-    assert plant_columns(scenarios["hand"], ["phiA"]) == ["plant.phiA"]
+@pytest.mark.parametrize("kind", VALID)
+def test_a_valid_table_of_every_block_type_builds(kind):
+    loop = build_loop(_scenario({"b": {"type": kind, **VALID[kind]}}))
+    assert "b" in loop.blocks
 
 
-def test_plant_parameters_and_the_uncertain_box_name_component_variables(scenarios):
-    """``[plant]`` values override the SSP's: a vertex of the box sets the rotor inertia."""
-    scenario = scenarios["ssp"].with_parameters({"edrive.inertia.J": 0.0015})
-    assert build_loop(scenario).blocks["edrive"].start_values == {"inertia.J": 0.0015}
+@pytest.mark.parametrize("table", [{"type": "ModelCompensation", "F": 1.0},
+                                   {"type": "LinearizingLaw", "a": 5.0, "F": 1.0},
+                                   {"type": "ReferenceSignal"}], ids=lambda t: t["type"])
+def test_blocks_that_take_functions_say_so(table):
+    assert re.search(r"missing \(a function \(it cannot be given in a scenario\)\)",
+                     _refused(table))
 
 
-def test_the_design_cannot_probe_a_system_of_fmus(tmp_path, scenarios):
-    text = FROM_SSP.replace("a = 20.0\nG = 0.4\n", "") + (
-        '\n[design]\nform = "identity"\na = 20.0\ng = 0.4\n'
-        'region = { t = [0.0, 1.0], y = [[-1.0, 12.0]], dy = [[-40.0, 40.0]] }\n')
-    report = design_scenario(load_scenario(write_scenario(tmp_path, text, "designed.toml")))
-    assert not report.feasible and report.guarantee == "none"
-    assert "the plant is a system of FMUs (an SSP)" in report.message
-    assert report.gain.scale == 0.4  # the run still uses the stated g
+def _with(block: str, /, **keys) -> dict:
+    return {"type": block, **VALID[block], **keys}
 
 
-@pytest.mark.parametrize("edit, match", [
-    (lambda t: t.replace('u = ["emachine.U"]', 'u = ["motor.U"]'),
-     r"\[plant\] u: 'motor.U' is not 'component.variable' of the SSP \(components: "
-     r"emachine, edrive, stimuli\) nor a connector of its system"),
-    (lambda t: t.replace('y = ["edrive.phiA"]', 'y = ["edrive.phiX"]'),
-     r"\[plant\] \(SSP component 'edrive'\) y: edrive_mass has no variable 'phiX'"),
-    (lambda t: t.replace('u = ["emachine.U"]', 'u = ["emachine.M"]'),
-     r"\[plant\] \(SSP component 'emachine'\) u: 'M' is an output \(Real\), not an input"),
-    (lambda t: t.replace('ssp = "edrive.ssp"', 'ssp = "edrive.ssp"\nfmu = "AGV"'),
-     r"\[plant\] ssp: give either fmu \(one FMU\) or ssp \(a system of FMUs\), not both"),
-    (lambda t: t.replace('ssp = "edrive.ssp"', 'ssp = "none.ssp"'),
-     r"\[plant\] ssp: 'none.ssp': no such file or folder"),
-    (lambda t: t.replace("[blocks.pd]", "[blocks.stimuli]\ntype = \"Constant\"\nvalue = 1.0\n"
-                                        "\n[blocks.pd]"),
-     r"edrive.ssp: component 'stimuli': the name is taken by \[blocks.stimuli\]"),
-], ids=["unknown component", "unknown variable", "output as u", "fmu and ssp", "missing file",
-        "name taken"])
-def test_bad_names_are_refused_in_one_line(tmp_path, scenarios, edit, match):
-    path = write_scenario(tmp_path, edit(FROM_SSP), "bad.toml")
-    with pytest.raises(InputError, match=match) as info:
-        check_runnable(load_scenario(path))
-    assert "\n" not in str(info.value)
+@pytest.mark.parametrize("table, message", [
+    # wrong types: numbers, lists, matrices, booleans, strings, tables
+    (_with("PDLaw", a="5"), r"\[blocks\.b\] a: must be a finite number, got '5'"),
+    (_with("PDLaw", a=float("nan")), r"\[blocks\.b\] a: must be a finite number, got nan"),
+    (_with("PDLaw", G="three"), r"\[blocks\.b\] G: must be a finite number, .* got 'three'"),
+    (_with("PDLaw", G=[[1.0, 2.0], [3.0]]), r"\[blocks\.b\] G: must be .*a matrix"),
+    (_with("PDLaw", G=float("inf")), r"\[blocks\.b\] G: must be"),
+    (_with("PDLaw", compensation=1), r"\[blocks\.b\] compensation: must be true or false, got 1"),
+    (_with("PDLaw", m=2.0), r"\[blocks\.b\] m: must be an integer, got 2\.0"),
+    (_with("PDLaw", sample_time="x"), r"\[blocks\.b\] sample_time: must be a finite number"),
+    (_with("PDLaw", sample_time=-0.01), r"\[blocks\.b\] sample_time: must be > 0, got -0\.01"),
+    (_with("PDLaw", sample_time=0), r"\[blocks\.b\] sample_time: must be > 0, got 0"),
+    (_with("PDLaw", G={"form": "jacobian_transpose", "g": True}), r"\[blocks\.b\.G\] g: must be"),
+    (_with("PDLaw", G={"form": "nope", "g": 1.0}), r"\[blocks\.b\.G\] form: must be one of"),
+    (_with("Sum", terms={"r": "x"}), r"terms: must be a table of name = a finite number"),
+    (_with("Sum", terms=[1.0]), r"terms: must be a table of name = a finite number"),
+    (_with("Sum", output=3), r"\[blocks\.b\] output: must be a string, got 3"),
+    (_with("Sum", m=MAX_BLOCK_SIZE + 1), r"\[blocks\.b\] m: must be <= 1000"),
+    (_with("Sum", m=0), r"\[blocks\.b\] m: must be >= 1, got 0"),
+    (_with("Constant", names="d"), r"\[blocks\.b\] names: must be a list of strings, got 'd'"),
+    (_with("Constant", values=[1.0, "a"]), r"\[blocks\.b\] values: must be a finite number or a "
+                                           r"list of finite numbers"),
+    (_with("UniformNoise", seed=-1), r"\[blocks\.b\] seed: must be >= 0"),
+    (_with("OneStepMPC", reference="sin("), r"\[blocks\.b\] reference: expression 'sin\(': "
+                                            r"syntax error"),
+    (_with("OneStepMPC", reference=1.0), r"reference: must be an expression of t \(a string\)"),
+    (_with("OneStepMPC", A=[[1.0, 2.0], [3.0]]), r"\[blocks\.b\] A: must be a matrix"),
+    (_with("Expression", expr="x + 1"), r"\[blocks\.b\] expr: expression 'x \+ 1': unknown name"),
+    (_with("Expression", expr=[1]), r"\[blocks\.b\] expr: must be an expression of t"),
+    (_with("Expression", function="t"), r"\[blocks\.b\] function: unknown key"),
+    (_with("FMU", jacobian=[["c1"]]), r"\[blocks\.b\] jacobian: must be a list of 2 \(a list of "
+                                      r"strings, a list of strings\)"),
+    (_with("FMU", start={"v1": "x"}), r"\[blocks\.b\] start: must be a table of name = a finite"),
+    (_with("FMU", fmu=3), r"\[blocks\.b\] fmu: must be the name of an FMU file"),
+    (_with("FMU", logging_on="yes"), r"\[blocks\.b\] logging_on: must be true or false"),
+    # unknown and missing keys
+    (_with("Gain", colour=1), r"\[blocks\.b\] colour: unknown key \(allowed: K, input, m, "
+                              r"output, type\)"),
+    ({"type": "ZeroOrderHold"}, r"\[blocks\.b\] T: missing \(a finite number\)"),
+    ({"type": "Nope"}, r"\[blocks\.b\] type: unknown type 'Nope'"),
+    # values of the right types that the constructor refuses: one line, never a traceback
+    (_with("ZeroOrderHold", T=-1.0), r"\[blocks\.b\]: ZeroOrderHold: T must be > 0"),
+    (_with("PWM", u_max=-1.0), r"\[blocks\.b\]: PWM: need period > 0 and u_max > u_min"),
+    (_with("Impedance", Ka=[[1.0, 2.0, 3.0]]), r"\[blocks\.b\]: Impedance: Ka must be square"),
+    (_with("Impedance", Ka=[[0.0, 0.0], [0.0, 0.0]]), r"\[blocks\.b\]: Impedance: .*[Ss]ingular"),
+    (_with("PiecewiseLinear", times=[1.0, 0.0]), r"\[blocks\.b\]: PiecewiseLinear: times must "
+                                                 r"be strictly increasing"),
+    (_with("RealDerivative", initial=[1.0, 2.0], m=3), r"\[blocks\.b\]: RealDerivative: "),
+    (_with("InversionScheme", q0=[]), r"\[blocks\.b\]: .*vector size must be >= 1"),
+    (_with("FMU", kind="XX"), r"\[blocks\.b\]: kind: must be 'CS' or 'ME'"),
+    (_with("FMU", outputs=["nothing"]), r"\[blocks\.b\]: BJTBias\.fmu: outputs: has no variable "
+                                        r"'nothing'"),
+], ids=lambda v: v if isinstance(v, str) else v.get("type"))
+def test_a_bad_key_is_refused_with_one_line_naming_it(table, message):
+    assert re.search(message, _refused(table)), _refused(table)
 
 
-def _ssd_with(folder, old: str, new: str):
-    ssd = folder / "SystemStructure.ssd"
-    text = ssd.read_text()
-    assert old in text
-    ssd.write_text(text.replace(old, new))
+# -------------------------------------------------------------------------------- fuzzing --
+
+_ANY = st.recursive(
+    st.one_of(st.booleans(), st.integers(-2**63, 2**63 - 1),
+              st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8)),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=4), inner,
+                                                               max_size=3), max_leaves=8)
+_FLOATS = st.one_of(st.floats(-10.0, 10.0), st.sampled_from([0.0, -1.0, 1e-300, 1e300]))
+_INTS = st.one_of(st.integers(-1, 4), st.sampled_from([MAX_BLOCK_SIZE, MAX_BLOCK_SIZE + 1]))
+_NAMES = st.sampled_from(["r", "y", "u", "dy", "c1", "c2", "v1", "v2", "M", "x"])
+_MATRICES = st.integers(0, 3).flatmap(
+    lambda n: st.lists(st.lists(_FLOATS, min_size=n, max_size=n), max_size=3))
+_RAGGED = st.lists(st.lists(_FLOATS, max_size=3), min_size=2, max_size=3)
+_VECTORS = st.lists(_FLOATS, max_size=4)
 
 
-@pytest.mark.parametrize("old, new, match", [
-    ('<ssd:Component name="stimuli" type="application/x-fmu-sharedlibrary"\n'
-     '          source="resources/stimuli_model.fmu"/>',
-     '<ssd:System name="inner"><ssd:Elements/></ssd:System>',
-     r"ssd:System 'inner' \(line \d+\): a nested ssd:System is not supported"),
-    ('<ssd:ParameterBinding source="resources/edrive.ssv"/>',
-     '<ssd:ParameterBinding source="resources/edrive.ssv">'
-     '<ssd:ParameterMapping source="map.ssm"/></ssd:ParameterBinding>',
-     r"ssd:ParameterMapping \(line \d+\): parameter mappings are not supported"),
-    ('<ssd:Elements>', '<ssd:SignalDictionaries/><ssd:Elements>',
-     r"ssd:SignalDictionaries \(line \d+\): signal dictionaries are not supported"),
-], ids=["nested system", "parameter mapping", "signal dictionary"])
-def test_ssp_elements_the_loader_does_not_support_are_refused_naming_them(
-        tmp_path, scenarios, old, new, match):
-    folder = tmp_path / "edrive_folder"
-    _ssd_with(folder, old, new)
-    with pytest.raises(InputError, match=match) as info:
-        check_runnable(scenarios["folder"])
-    assert str(folder / "SystemStructure.ssd") in str(info.value)
+def _values_for(hint) -> st.SearchStrategy:
+    """Values of the kind the type hint `hint` takes (often good, sometimes not quite)."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        return st.one_of([_values_for(a) for a in args if a is not type(None)])
+    if hint is bool:
+        return st.booleans()
+    if hint is int:
+        return _INTS
+    if hint is float:
+        return _FLOATS
+    if hint in (str, Path):
+        return st.one_of(_NAMES, st.sampled_from(["sin(t)", "CS", "ME", "AGV", "BJTBias", ""]))
+    if hint is np.ndarray or hint is Sequence or typing.get_origin(hint) is collections.abc.Callable:
+        return st.one_of(_FLOATS, _VECTORS, _MATRICES, _RAGGED,
+                         st.sampled_from(["sin(t)", "t", "(", "x"]))
+    if origin is tuple:
+        return st.lists(st.lists(_NAMES, max_size=2), min_size=2, max_size=2)
+    if origin is collections.abc.Mapping:
+        return st.dictionaries(_NAMES, _FLOATS, max_size=3)
+    if origin is collections.abc.Sequence:
+        item = args[0]
+        if item is str:
+            return st.lists(_NAMES, max_size=3)
+        if typing.get_origin(item) is collections.abc.Sequence:
+            return st.one_of(_MATRICES, _RAGGED)
+        return _VECTORS
+    return st.one_of(_FLOATS, _MATRICES, st.fixed_dictionaries(  # a gain G: or a table
+        {"form": st.sampled_from(["jacobian_transpose", "jacobian_inverse", "x"]),
+         "g": _FLOATS}, optional={"m": _INTS}))
 
 
-def test_non_real_parameter_values_are_refused(tmp_path, scenarios):
-    ssv = tmp_path / "edrive_folder" / "resources" / "edrive.ssv"
-    ssv.write_text(ssv.read_text().replace(f'<ssv:Real value="{EDRIVE_J!r}" unit="kg.m2"/>',
-                                           '<ssv:Boolean value="true"/>'))
-    with pytest.raises(InputError, match=r"component 'edrive' parameter 'inertia.J': bool "
-                                         r"values are not supported"):
-        check_runnable(scenarios["folder"])
+@st.composite
+def _block_tables(draw) -> dict:
+    """A ``[blocks.b]`` table of a random type: keys of its constructor (and an unknown one),
+    each with a value of the kind its type hint takes, or of any kind at all."""
+    kind = draw(st.sampled_from([*BLOCK_TYPES, "FMU"]))
+    cls = FMUBlock if kind == "FMU" else BLOCK_TYPES[kind]
+    hints = typing.get_type_hints(cls.__init__)
+    keys = [k for k in list(inspect.signature(cls.__init__).parameters)[1:]
+            if k not in ("function", "fmu")]
+    table = {"type": kind, **({"colour": 1} if draw(st.integers(0, 9)) == 0 else {})}
+    for key in draw(st.lists(st.sampled_from(keys), max_size=5, unique=True)):
+        table[key] = draw(st.one_of(_values_for(hints.get(key, float)), _ANY)
+                          if draw(st.integers(0, 4)) == 0 else _values_for(hints.get(key, float)))
+    if kind == "FMU" and draw(st.integers(0, 3)):
+        table["fmu"] = draw(st.sampled_from(["AGV", "BJTBias"]))
+    if kind == "Expression" and draw(st.integers(0, 3)):
+        table["expr"] = draw(st.sampled_from(["sin(t)", ["t", "2*t"], "x", ""]))
+    return table
 
 
-def test_an_ssp_archive_is_extracted_once_per_content(tmp_path, scenarios):
-    """Two loops of the same archive use the same extracted FMUs; a changed archive gets its
-    own extraction."""
-    first = build_loop(scenarios["ssp"]).blocks["edrive"].fmu
-    assert build_loop(scenarios["ssp"]).blocks["edrive"].fmu == first
-    with zipfile.ZipFile(tmp_path / "edrive.ssp", "a") as archive:
-        archive.writestr("extra/notes.txt", "changed")
-    assert build_loop(scenarios["ssp"]).blocks["edrive"].fmu != first
+@settings(max_examples=600, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(table=_block_tables())
+def test_any_block_table_builds_or_is_refused_with_an_input_error(table):
+    try:
+        build_loop(_scenario({"b": table}))
+    except InputError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith("s.toml [blocks.b"), str(exc)

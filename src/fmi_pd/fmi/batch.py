@@ -38,9 +38,10 @@ GET_DERIVATIVES, GET_OUTPUTS, COMPLETED_STEP = 16, 32, 64
 RUNNING, ENDED = 0, -1
 
 _DISCARD = 2
-_CALLS = {SET_TIME: "set time", SET_STATES: "set continuous states", SET_INPUTS: "set inputs",
-          DO_STEP: "doStep", GET_DERIVATIVES: "get derivatives", GET_OUTPUTS: "get outputs",
-          COMPLETED_STEP: "completed integrator step"}
+#: The role of the C function each phase calls (:data:`_NAMES` names it per version).
+_CALLS = {SET_TIME: "set_time", SET_STATES: "set_states", SET_INPUTS: "set_real",
+          DO_STEP: "do_step", GET_DERIVATIVES: "get_derivatives", GET_OUTPUTS: "get_real",
+          COMPLETED_STEP: "completed"}
 
 
 class _Functions(Structure):
@@ -143,6 +144,7 @@ class InstanceBatch:
             raise
         version = binary.model_description.fmiVersion.split(".")[0]
         step = binary.step_functions(interface)
+        self._names = _NAMES[version]
         self._functions = _Functions(int(version), *(
             ctypes.cast(step[c_name], c_void_p).value if c_name in step else None
             for c_name in _NAMES[version].values()))
@@ -216,7 +218,8 @@ class InstanceBatch:
         for i in np.flatnonzero((self.status != RUNNING) & (self.failed_call != 0)):
             if self.messages[i]:
                 continue
-            call = _CALLS.get(int(self.failed_call[i]), "a call")
+            role = _CALLS.get(int(self.failed_call[i]))
+            call = self._names[role] if role else "a call"
             if self.status[i] == _DISCARD and self.failed_call[i] == DO_STEP:
                 ended, time = self.instances[i].terminated()  # FMI 2.0: Discard + Terminated
                 if ended:
@@ -227,9 +230,10 @@ class InstanceBatch:
             if self.status[i] == ENDED:
                 self.messages[i] = f"the FMU ended the simulation ({call})"
             else:
-                problem = self.instances[i]._problem()
-                self.messages[i] = f"{call} returned status {int(self.status[i])}" + (
-                    f": {problem}" if problem else " (the FMU logged no message)")
+                instance = self.instances[i]  # worded as a call outside the loop fails
+                self.messages[i] = str(instance.error_type(call, instance.name,
+                                                           int(self.status[i]),
+                                                           instance._problem()))
 
     def stop(self, i: int, message: str, status: int = 3) -> None:
         """Mark instance `i` stopped by the caller (an event it could not handle, an end it

@@ -23,11 +23,14 @@ import hashlib
 import logging
 import multiprocessing
 import os
+import signal
+import tempfile
+import threading
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
-from fmi_pd.children import Exit, Interrupted, run_in_children
+from fmi_pd.children import Exit, Interrupted, kill_tree, run_in_children
 from fmi_pd.errors import InputError
 from fmi_pd.fmi import extraction_root, set_extraction_root
 from fmi_pd.scenario.factories import plant_fmu_path, scenario_fmu
@@ -159,8 +162,8 @@ class DaskExecutor:
 @contextlib.contextmanager
 def dask_executor(scheduler: str | None, workers: int) -> Iterator[DaskExecutor]:
     """A :class:`DaskExecutor` on the cluster at `scheduler`, or on a ``LocalCluster`` of
-    `workers` worker processes on 127.0.0.1 (its HTTP server on a free port of 127.0.0.1),
-    closed on every exit path."""
+    `workers` worker processes on 127.0.0.1 (its HTTP server on a free port of 127.0.0.1,
+    its scratch space in a temporary folder), closed and removed on every exit path."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -174,7 +177,39 @@ def dask_executor(scheduler: str | None, workers: int) -> Iterator[DaskExecutor]
             with client:
                 yield DaskExecutor(client)
             return
-        with LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
-                          host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                          silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
-            yield DaskExecutor(client)
+        with tempfile.TemporaryDirectory(prefix="fmi-pd-dask-") as scratch, \
+                dask.config.set({"temporary-directory": scratch}):  # scheduler's, workers'
+            with _sigint_ignored():  # inherited by the worker processes: Ctrl-C is ours
+                cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1,
+                                       processes=True, host="127.0.0.1",
+                                       dashboard_address="127.0.0.1:0",
+                                       silence_logs=logging.ERROR)
+            with cluster, Client(cluster) as client:
+                try:
+                    yield DaskExecutor(client)
+                except KeyboardInterrupt:
+                    _kill_batches()
+                    raise
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while the local cluster starts its worker processes, which keep it so:
+    a Ctrl-C to the terminal's process group then reaches this process only, which ends the
+    batches (:func:`_kill_batches`) instead of each printing its own traceback."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _kill_batches() -> None:
+    """Kill the processes below the local cluster's workers (their fork servers and the
+    batches they run; the workers are this process's children), at once: a batch busy in an
+    FMU call cannot be cancelled, so an interruption would otherwise wait for the batch's
+    time limit. The workers are left to the cluster's close, quick for a live, idle one."""
+    kill_tree(os.getpid(), from_level=2)

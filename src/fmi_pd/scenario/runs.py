@@ -34,8 +34,14 @@ from fmi_pd.scenario.checks import (
     failed_checks,
     with_hypotheses,
 )
-from fmi_pd.scenario.factories import build_loop, plant_fmu_path, plant_fmus, scenario_fmu
-from fmi_pd.scenario.format import Scenario, load_scenario
+from fmi_pd.scenario.factories import (
+    build_loop,
+    plant_fmu_path,
+    plant_fmus,
+    plant_system,
+    scenario_fmu,
+)
+from fmi_pd.scenario.format import DEFAULT_TIMEOUT, Scenario, load_scenario
 from fmi_pd.scenario.hypotheses import (
     Assumptions,
     HypothesisMonitor,
@@ -90,16 +96,17 @@ class Terms:
                 for c in scenario.checks):
             return None
         md = read_description(plant_fmu_path(scenario))
-        values = {v.name: float(v.start) for v in md.modelVariables
-                  if v.causality == "parameter" and isinstance(v.start, (int, float))}
+        values = {}
+        for v in md.modelVariables:  # fmpy keeps a start value as its text
+            if v.causality == "parameter" and v.start is not None:
+                try:
+                    values[v.name] = float(v.start)
+                except (TypeError, ValueError):  # a Boolean, String, an array
+                    pass
         values.update(scenario.plant.parameters)
         values.update(scenario.plant_start)
         return plan_hypotheses(scenario, self.assumptions, loop, values)
 
-
-
-#: The wall-clock limit of one run when the scenario gives none (``[scenario] timeout``).
-DEFAULT_TIMEOUT = 600.0
 
 
 class RunsInterrupted(KeyboardInterrupt):
@@ -152,8 +159,10 @@ def run_scenario(scenario: Scenario | str | Path, overrides: Mapping[str, float]
     try:
         result = loop.run(scenario.stop_time, record_to)
         early = str(loop.ended) if loop.ended is not None else None
+        error = _non_finite_output(loop, result)
     except SimulationError as exc:
-        result, error = exc.result, _blame_non_finite(loop, exc)
+        result = exc.result
+        error = _non_finite_output(loop, result, exc) or str(exc)
     finally:
         loop.close()
     why = early or (f"it stopped at t = {result['time'][-1]:.6g} on an error (below)"
@@ -175,10 +184,11 @@ def _judged(scenario: Scenario, terms: Terms, loop: Any, result: np.ndarray, fai
     return with_hypotheses(scenario, checks, held), held
 
 
-def _blame_non_finite(loop: Any, error: SimulationError) -> str:
-    """The error's text, or, when an FMU output became NaN or infinite before the failure,
-    that output named (the failure is then only its consequence downstream)."""
-    result = error.result
+def _non_finite_output(loop: Any, result: np.ndarray,
+                       error: SimulationError | None = None) -> str | None:
+    """The first FMU output that became NaN or infinite, named (None if there is none): an
+    FMU that returns such a value with an OK status fails there, and a failure further down
+    the loop (`error`) is only its consequence."""
     fmu_columns = [f"{name}.{port}" for name, block in loop.blocks.items()
                    if isinstance(block, FMUBlock) for port in block.variable_outputs]
     first = None
@@ -187,19 +197,30 @@ def _blame_non_finite(loop: Any, error: SimulationError) -> str:
         if len(bad) and (first is None or bad[0] < first[0]):
             first = (int(bad[0]), column)
     if first is None:
-        return str(error)
+        return None
     row, column = first
     block, variable = column.split(".", 1)
-    value = result[column][row]
-    return (f"run stopped at t = {error.time:.17g}: FMU '{block}' output '{variable}' became "
-            f"{value} at t = {result['time'][row]:.17g} (then: {error})")
+    became = (f"FMU '{block}' output '{variable}' became {result[column][row]} at "
+              f"t = {result['time'][row]:.17g}")
+    if error is None:
+        return f"{became} (with an OK status; the run went on to its stop time)"
+    return f"run stopped at t = {error.time:.17g}: {became} (then: {error})"
+
+
+_INTERFACES = {"CS": "CoSimulation", "ME": "ModelExchange"}
 
 
 def scenario_fmus(scenario: Scenario) -> list[Path]:
     """Every FMU the scenario names (the plant, or the components of its SSP, and the FMU
-    blocks), each through the archive checks (:func:`~fmi_pd.fmi.read_archive`): a refused
-    one raises here, before any run."""
+    blocks), each through the archive checks (:func:`~fmi_pd.fmi.read_archive`) and with a
+    binary for this platform of the interface it is run with: a refused one raises here,
+    before any run."""
     paths = list(plant_fmus(scenario).values())
+    kinds = [scenario.plant_kind] * len(paths)
+    if scenario.plant.ssp:  # each component as the SSP says it is run
+        kinds = [{"CoSimulation": "CS", "ModelExchange": "ME"}.get(c.implementation,
+                                                                   scenario.plant_kind)
+                 for c in plant_system(scenario).components]
     for name, table in scenario.blocks.items():
         if table.get("type") == "FMU":
             fmu = table.get("fmu")
@@ -207,8 +228,11 @@ def scenario_fmus(scenario: Scenario) -> list[Path]:
                 raise InputError(f"{scenario.path} [blocks.{name}] fmu: must name an FMU file "
                                  f"or a built-in plant")
             paths.append(scenario_fmu(scenario, fmu, f"[blocks.{name}] fmu"))
-    for path in paths:
-        read_archive(path)
+            kinds.append(table.get("kind", "CS"))
+    for path, kind in zip(paths, kinds):
+        archive = read_archive(path)
+        if isinstance(kind, str) and kind in _INTERFACES:  # other kinds: refused by the block
+            archive.require_binary(_INTERFACES[kind])
     return paths
 
 
@@ -240,7 +264,8 @@ def _from_exit(scenario: Scenario, overrides: Mapping[str, float], terms: Terms,
     where = f" in block '{active}'" if active else ""
     error = {"died": f"the run's process died ({ended.status}){where}; last completed "
                      f"time {last}",
-             "timed out": f"timed out {ended.status} (wall clock); last completed time {last}",
+             "timed out": f"timed out {ended.status} (wall clock){where}; last completed time "
+                          f"{last}",
              "interrupted": f"interrupted; last completed time {last}",
              "raised": str(ended.value)}[ended.kind]
     held = None
@@ -458,8 +483,12 @@ def _interrupted(scenario: Scenario, point: Mapping[str, float],
     return RunResult(scenario=scenario.name,
                      parameters={**scenario.plant.parameters, **dict(point)},
                      result=np.zeros(0, [("time", float)]),
-                     checks=failed_checks(scenario, "interrupted before it ran"),
-                     error="interrupted before it ran", bounds=dict(bounds))
+                     checks=failed_checks(scenario, _UNFINISHED),
+                     error=_UNFINISHED, bounds=dict(bounds))
+
+
+#: A point whose batch an interruption stopped (running, or not yet started).
+_UNFINISHED = "interrupted before its batch finished"
 
 
 #: How interior points of the box are drawn (``--sampler``).

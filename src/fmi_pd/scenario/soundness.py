@@ -2,9 +2,10 @@
 
 ``fmi-pd check`` claims that the bound holds over the whole parameter box. This module says
 how well the claim is backed by the points that were run: one row per point (its parameters,
+whether Theorem 2 applied there and if not the first hypothesis that broke, ``||x0||_P``,
 then for every check the value, when it occurred, the bound, the margin and the verdict),
-written as CSV and Parquet; the worst point, the number of violations and the smallest
-margin; and a figure of ``value / bound`` over the box (one panel per pair of uncertain
+written as CSV and Parquet; the worst point, the number of violations, the smallest margin
+and the number of points where Theorem 2 applied; and a figure of ``value / bound`` over the box (one panel per pair of uncertain
 parameters, colour = the ratio) with a histogram of the ratio.
 """
 
@@ -43,6 +44,10 @@ class Soundness:
         Points where a check fails or the run stopped.
     smallest_margin : float
         The smallest ``1 - value / bound`` over every point and check.
+    theorem : list of str or None
+        Per point, for the checks of Theorem 2's bounds: '' where the theorem applied, else
+        the first hypothesis that broke; None where no check uses those bounds (or the run
+        gave none, e.g. it failed).
     """
 
     scenario: Scenario
@@ -51,6 +56,12 @@ class Soundness:
     worst: int
     violations: int
     smallest_margin: float
+    theorem: list[str | None]
+
+    @property
+    def applied(self) -> int:
+        """The points where Theorem 2 applied (all its hypotheses held)."""
+        return sum(1 for t in self.theorem if t == "")
 
     def lines(self) -> list[str]:
         """The summary ``check`` prints."""
@@ -58,9 +69,17 @@ class Soundness:
         point = ", ".join(f"{k} = {v:.6g}" for k, v in run.parameters.items()
                           if k in self.scenario.plant.uncertain) or "nominal"
         ratio = float(np.nanmax(self.ratios[self.worst])) if self.ratios.size else math.nan
-        return [f"  worst point: {point} (value / bound = {ratio:.4g})",
-                f"  violations: {self.violations} of {len(self.runs)} points; smallest margin "
-                f"1 - value/bound = {self.smallest_margin:.4g}"]
+        lines = [f"  worst point: {point} (value / bound = {ratio:.4g})",
+                 f"  violations: {self.violations} of {len(self.runs)} points; smallest margin "
+                 f"1 - value/bound = {self.smallest_margin:.4g}"]
+        judged = [i for i, t in enumerate(self.theorem) if t is not None]
+        if judged:
+            line = f"  Theorem 2 applied at {self.applied} of {len(self.runs)} points"
+            broken = [i for i in judged if self.theorem[i]]
+            if broken:
+                line += f"; first where it did not: point {broken[0]}: {self.theorem[broken[0]]}"
+            lines.append(line)
+        return lines
 
 
 def soundness(scenario: Scenario, runs: Sequence[RunResult]) -> Soundness:
@@ -77,12 +96,22 @@ def soundness(scenario: Scenario, runs: Sequence[RunResult]) -> Soundness:
     violations = sum(1 for r in runs if not r.passed or r.error)
     margins = 1.0 - ratios[np.isfinite(ratios)]
     return Soundness(scenario, runs, ratios, worst, violations,
-                     float(margins.min()) if margins.size else math.nan)
+                     float(margins.min()) if margins.size else math.nan,
+                     [_theorem(run) for run in runs])
+
+
+def _theorem(run: RunResult) -> str | None:
+    """'' if Theorem 2 applied for every check of its bounds in `run`, else the first broken
+    hypothesis; None if no check of the run used them."""
+    judged = [o.theorem for o in run.checks if o.theorem is not None]
+    if not judged:
+        return None
+    return next((t for t in judged if t), "")
 
 
 def _rows(report: Soundness) -> tuple[list[str], list[list]]:
     names = list(report.scenario.plant.uncertain)
-    header = ["point", *names]
+    header = ["point", *names, "theorem 2 applies", "first broken hypothesis", "x0_P", "rho2"]
     for check in report.scenario.checks:
         header += [f"{check.name}: {part}" for part in
                    ("value", "time", "bound", "margin", "verdict")]
@@ -90,6 +119,10 @@ def _rows(report: Soundness) -> tuple[list[str], list[list]]:
     rows = []
     for i, run in enumerate(report.runs):
         row: list = [i, *(float(run.parameters.get(n, math.nan)) for n in names)]
+        theorem, held = report.theorem[i], run.hypotheses
+        row += [None if theorem is None else not theorem, theorem or "",
+                held.x0 if held is not None else math.nan,
+                held.rho2 if held is not None else math.nan]
         for c, outcome in enumerate(run.checks):
             ratio = report.ratios[i, c]
             row += [outcome.value, outcome.time, outcome.bound,

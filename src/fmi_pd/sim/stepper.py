@@ -289,6 +289,8 @@ class Stepper:
             for runner in self.me:
                 runner.read_initial_state()
             for n in range(n_steps + 1):
+                if not self.n_alive and max(s.rows for s in self.stops.values()) <= n:
+                    break  # every point stopped, its last row recorded: no row of nobody's
                 t = t0 + n * h
                 self.t_step = t
                 values[0] = t
