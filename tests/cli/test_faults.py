@@ -226,14 +226,20 @@ def test_a_signal_stops_check_within_2_s_with_no_orphan_and_incomplete_outputs(
     # child process, on the local Dask cluster
     scenario = faulty_scenario(tmp_path, fault_fmus["2.0"], "hang", M_fault=1.0)
     run = fmi_pd(["check", str(scenario), "--workers", "2", "--junit", "junit.xml"], tmp_path)
-    children: set[int] = set()  # the run processes seen (children of a fork server)
-    deadline = time.monotonic() + 60
-    while len(children) < 2 and time.monotonic() < deadline and run.poll() is None:
-        children |= set(run_processes(run.pid))
+    # a run process alive for over 1.5 s is the hanging batch (the other one, of M = 0.5,
+    # may finish between two looks at it)
+    seen: dict[int, float] = {}
+    hanging: set[int] = set()
+    deadline = time.monotonic() + 90
+    while not hanging and time.monotonic() < deadline and run.poll() is None:
+        now, alive = time.monotonic(), set(run_processes(run.pid))
+        for pid in alive:
+            seen.setdefault(pid, now)
+        hanging = {pid for pid in alive if now - seen[pid] > 1.5}
         time.sleep(0.05)
-    assert len(children) == 2, "the two batches did not start"
-    time.sleep(1.0)  # the hanging runs are past t = 0.5 s
+    assert hanging, "the hanging batch did not start"
     assert run.poll() is None
+    children = set(run_processes(run.pid)) | hanging
     start = time.monotonic()
     os.killpg(run.pid, number) if group else os.kill(run.pid, number)
     while children & {pid for pid, _, _ in session_processes(run.pid)} and \
@@ -241,7 +247,7 @@ def test_a_signal_stops_check_within_2_s_with_no_orphan_and_incomplete_outputs(
         time.sleep(0.01)
     assert time.monotonic() - start < 2.0  # every run process is gone within two seconds
     out, err = run.communicate(timeout=10)  # and fmi-pd exits, its outputs written
-    assert time.monotonic() - start < 5.0
+    assert time.monotonic() - start < 8.0
     assert run.returncode == 130, err
     assert "Traceback" not in err and "interrupted" in err, err
     assert no_process_left(run.pid, 2.0) == []

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+import warnings
 from dataclasses import dataclass, field, replace
 from itertools import product
 from pathlib import Path
@@ -514,8 +515,10 @@ def box_points(scenario: Scenario, samples: int = 0, seed: int = 0,
             unit = np.random.default_rng(seed).random((samples, len(names)))
         elif sampler == "lhs":
             unit = qmc.LatinHypercube(d=len(names), seed=seed).random(samples)
-        else:
-            unit = qmc.Sobol(d=len(names), scramble=True, seed=seed).random(samples)
+        else:  # the sequence's first points: its balance is exact only for a power of 2,
+            with warnings.catch_warnings():  # which scipy warns of; any count is still fine
+                warnings.simplefilter("ignore", UserWarning)
+                unit = qmc.Sobol(d=len(names), scramble=True, seed=seed).random(samples)
         points += [dict(zip(names, map(float, lows + (highs - lows) * u))) for u in unit]
     return points
 

@@ -187,6 +187,8 @@ def plot_box(report: Soundness, path: str | Path) -> Path:
     axes[-1].axvline(1.0, color="tab:red", ls=":", label="bound")
     axes[-1].set(xlabel="value / bound", ylabel="points")
     axes[-1].legend()
+    applied = f", Theorem 2 applied at {report.applied}" \
+        if any(t is not None for t in report.theorem) else ""
     fig.suptitle(f"{report.scenario.name}: {len(report.runs)} points, "
-                 f"{report.violations} violations")
+                 f"{report.violations} violations{applied}")
     return save(fig, plt, path)
