@@ -336,20 +336,20 @@ def test_a_long_scenario_runs_without_allocating_its_rows_up_front(tmp_path):
     small part of that, and the rows so far are kept in ``agv.incomplete.csv``."""
     path = agv_scenario(tmp_path)
     path.write_text(path.read_text().replace("stop_time = 3.0", "stop_time = 50000.0"))
-    run = fmi_pd(["simulate", str(path), "--out", "out"], tmp_path)
-    deadline = time.monotonic() + 60
-    while not run_processes(run.pid) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    time.sleep(3.0)  # the run is under way
-    processes = [pid for pid, _, _ in session_processes(run.pid)]
-    peak = max(peak_rss(pid) for pid in processes)
-    (rows_file,) = (tmp_path / "tmp").glob("fmi-pd-runs-*/0.rows")  # where the child records
-    size = rows_file.stat().st_size
-    os.kill(run.pid, signal.SIGINT)
-    _, err = run.communicate(timeout=30)
-    assert run.returncode == 130, err
-    assert peak < 400 * 2**20, f"a process of the run peaked at {peak / 2**20:.0f} MiB"
-    assert size < 50 * 2**20, f"the rows file has {size / 2**20:.0f} MiB"  # chunk by chunk
-    rows = (tmp_path / "out" / "agv.incomplete.csv").read_text().splitlines()
-    assert rows[0].startswith('"time"') and len(rows) > 100  # header, rows of the first seconds
-    assert "interrupted" in err and "Traceback" not in err
+    with fmi_pd(["simulate", str(path), "--out", "out"], tmp_path) as run:
+        deadline = time.monotonic() + 60
+        while not run_processes(run.pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(3.0)  # the run is under way
+        processes = [pid for pid, _, _ in session_processes(run.pid)]
+        peak = max(peak_rss(pid) for pid in processes)
+        (rows_file,) = (tmp_path / "tmp").glob("fmi-pd-runs-*/0.rows")  # where the child records
+        size = rows_file.stat().st_size
+        os.kill(run.pid, signal.SIGINT)
+        _, err = run.communicate(timeout=30)
+        assert run.returncode == 130, err
+        assert peak < 400 * 2**20, f"a process of the run peaked at {peak / 2**20:.0f} MiB"
+        assert size < 50 * 2**20, f"the rows file has {size / 2**20:.0f} MiB"  # chunk by chunk
+        rows = (tmp_path / "out" / "agv.incomplete.csv").read_text().splitlines()
+        assert rows[0].startswith('"time"') and len(rows) > 100  # header, the first seconds
+        assert "interrupted" in err and "Traceback" not in err

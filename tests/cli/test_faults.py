@@ -68,13 +68,13 @@ def test_simulate_in_a_process_of_its_own_leaves_no_temp_folder(fault_fmus, tmp_
     """The same as a command: exit 1, the line on stderr, and every temporary folder it made
     (the runs' rows ``fmi-pd-runs-*``, the extracted FMUs ``fmi-pd-fmus-*``) removed."""
     scenario = faulty_scenario(tmp_path, fault_fmus["2.0"], "segfault")
-    run = fmi_pd(["simulate", str(scenario), "--out", "out"], tmp_path)
-    out, err = run.communicate(timeout=120)
-    assert run.returncode == 1, err
-    assert err.count("\n") == 1 and "process died (SIGSEGV) in block 'plant'" in err, err
-    assert len(_csv_times(tmp_path / "out" / "faulty.csv")) == len(ROWS_BEFORE)
-    assert list((tmp_path / "tmp").iterdir()) == []
-    assert no_process_left(run.pid, 2.0) == []
+    with fmi_pd(["simulate", str(scenario), "--out", "out"], tmp_path) as run:
+        out, err = run.communicate(timeout=120)
+        assert run.returncode == 1, err
+        assert err.count("\n") == 1 and "process died (SIGSEGV) in block 'plant'" in err, err
+        assert len(_csv_times(tmp_path / "out" / "faulty.csv")) == len(ROWS_BEFORE)
+        assert list((tmp_path / "tmp").iterdir()) == []
+        assert no_process_left(run.pid, 2.0) == []
 
 
 def test_a_healthy_run_of_the_fault_plant_completes(fault_fmus, tmp_path, capsys):
@@ -195,17 +195,17 @@ def test_check_verdict_values_of_healthy_vertices_are_those_of_a_healthy_box(fau
 def test_a_hanging_plant_times_out_and_its_process_is_gone(fault_fmus, tmp_path):
     scenario = faulty_scenario(tmp_path, fault_fmus["2.0"], "hang")
     start = time.monotonic()
-    run = fmi_pd(["simulate", str(scenario), "--out", "out", "--timeout", "2"], tmp_path)
-    out, err = run.communicate(timeout=60)
-    elapsed = time.monotonic() - start
-    assert run.returncode == 1, err
-    assert re.search(r"timed out after 2 s \(wall clock\) in block 'plant'; last completed "
-                     r"time t = 0\.499", err), err
-    assert 2.0 < elapsed < 20.0
-    assert no_process_left(run.pid, 2.0) == []  # the hung child was killed, nothing is left
-    np.testing.assert_allclose(_csv_times(tmp_path / "out" / "faulty.csv"), ROWS_BEFORE,
-                               rtol=0, atol=1e-12)
-    assert list((tmp_path / "tmp").iterdir()) == []
+    with fmi_pd(["simulate", str(scenario), "--out", "out", "--timeout", "2"], tmp_path) as run:
+        out, err = run.communicate(timeout=60)
+        elapsed = time.monotonic() - start
+        assert run.returncode == 1, err
+        assert re.search(r"timed out after 2 s \(wall clock\) in block 'plant'; last completed "
+                         r"time t = 0\.499", err), err
+        assert 2.0 < elapsed < 20.0
+        assert no_process_left(run.pid, 2.0) == []  # the hung child was killed, nothing is left
+        np.testing.assert_allclose(_csv_times(tmp_path / "out" / "faulty.csv"), ROWS_BEFORE,
+                                   rtol=0, atol=1e-12)
+        assert list((tmp_path / "tmp").iterdir()) == []
 
 
 def test_the_scenario_timeout_key_limits_a_run(fault_fmus, tmp_path, capsys):
@@ -225,39 +225,40 @@ def test_a_signal_stops_check_within_2_s_with_no_orphan_and_incomplete_outputs(
     # four vertices run as two lockstep batches of two (M = 0.5, then M = 1.5), each in a
     # child process, on the local Dask cluster
     scenario = faulty_scenario(tmp_path, fault_fmus["2.0"], "hang", M_fault=1.0)
-    run = fmi_pd(["check", str(scenario), "--workers", "2", "--junit", "junit.xml"], tmp_path)
-    # a run process alive for over 1.5 s is the hanging batch (the other one, of M = 0.5,
-    # may finish between two looks at it)
-    seen: dict[int, float] = {}
-    hanging: set[int] = set()
-    deadline = time.monotonic() + 90
-    while not hanging and time.monotonic() < deadline and run.poll() is None:
-        now, alive = time.monotonic(), set(run_processes(run.pid))
-        for pid in alive:
-            seen.setdefault(pid, now)
-        hanging = {pid for pid in alive if now - seen[pid] > 1.5}
-        time.sleep(0.05)
-    assert hanging, "the hanging batch did not start"
-    assert run.poll() is None
-    children = set(run_processes(run.pid)) | hanging
-    start = time.monotonic()
-    os.killpg(run.pid, number) if group else os.kill(run.pid, number)
-    while children & {pid for pid, _, _ in session_processes(run.pid)} and \
-            time.monotonic() - start < 10:
-        time.sleep(0.01)
-    assert time.monotonic() - start < 2.0  # every run process is gone within two seconds
-    out, err = run.communicate(timeout=10)  # and fmi-pd exits, its outputs written
-    assert time.monotonic() - start < 8.0
-    assert run.returncode == 130, err
-    assert "Traceback" not in err and "interrupted" in err, err
-    assert no_process_left(run.pid, 2.0) == []
-    assert list((tmp_path / "tmp").iterdir()) == []
-    root = etree.parse(str(tmp_path / "junit.xml")).getroot()
-    assert root.find("properties/property").attrib == {"name": "incomplete",
-                                                       "value": "interrupted"}
-    for name, case in _cases(tmp_path / "junit.xml").items():
-        if "M = 1.5" in name:
-            (error,) = case
-            assert error.get("message") == "interrupted before its batch finished"
-        else:
-            assert len(case) == 0
+    command = ["check", str(scenario), "--workers", "2", "--junit", "junit.xml"]
+    with fmi_pd(command, tmp_path) as run:
+        # a run process alive for over 1.5 s is the hanging batch (the other one, of M = 0.5,
+        # may finish between two looks at it)
+        seen: dict[int, float] = {}
+        hanging: set[int] = set()
+        deadline = time.monotonic() + 90
+        while not hanging and time.monotonic() < deadline and run.poll() is None:
+            now, alive = time.monotonic(), set(run_processes(run.pid))
+            for pid in alive:
+                seen.setdefault(pid, now)
+            hanging = {pid for pid in alive if now - seen[pid] > 1.5}
+            time.sleep(0.05)
+        assert hanging, "the hanging batch did not start"
+        assert run.poll() is None
+        children = set(run_processes(run.pid)) | hanging
+        start = time.monotonic()
+        os.killpg(run.pid, number) if group else os.kill(run.pid, number)
+        while children & {pid for pid, _, _ in session_processes(run.pid)} and \
+                time.monotonic() - start < 10:
+            time.sleep(0.01)
+        assert time.monotonic() - start < 2.0  # every run process is gone within two seconds
+        out, err = run.communicate(timeout=10)  # and fmi-pd exits, its outputs written
+        assert time.monotonic() - start < 8.0
+        assert run.returncode == 130, err
+        assert "Traceback" not in err and "interrupted" in err, err
+        assert no_process_left(run.pid, 2.0) == []
+        assert list((tmp_path / "tmp").iterdir()) == []
+        root = etree.parse(str(tmp_path / "junit.xml")).getroot()
+        assert root.find("properties/property").attrib == {"name": "incomplete",
+                                                           "value": "interrupted"}
+        for name, case in _cases(tmp_path / "junit.xml").items():
+            if "M = 1.5" in name:
+                (error,) = case
+                assert error.get("message") == "interrupted before its batch finished"
+            else:
+                assert len(case) == 0

@@ -2,23 +2,38 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Iterator
 
 __all__ = ["fmi_pd", "session_processes", "no_process_left", "run_processes", "peak_rss"]
 
 
-def fmi_pd(args: list[str], folder: Path) -> subprocess.Popen:
+@contextlib.contextmanager
+def fmi_pd(args: list[str], folder: Path) -> Iterator[subprocess.Popen]:
     """``fmi-pd ARGS`` started in `folder`, in a new session (its id is the process's pid),
-    with an empty TMPDIR of its own, ``folder / "tmp"``, so that its temporary folders show."""
+    with an empty TMPDIR of its own, ``folder / "tmp"``, so that its temporary folders show.
+    On leaving, whatever the test's outcome, every process left in the session is killed:
+    a failing test leaves nothing running."""
     (folder / "tmp").mkdir(exist_ok=True)
     env = {**os.environ, "TMPDIR": str(folder / "tmp")}
-    return subprocess.Popen([sys.executable, "-m", "fmi_pd.cli", *args], cwd=folder, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    process = subprocess.Popen([sys.executable, "-m", "fmi_pd.cli", *args], cwd=folder,
+                               env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, start_new_session=True)
+    try:
+        yield process
+    finally:
+        for pid, _, _ in session_processes(process.pid):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:  # it ended meanwhile
+                pass
+        process.communicate()
 
 
 def session_processes(sid: int) -> list[tuple[int, int, str]]:
