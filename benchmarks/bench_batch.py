@@ -10,8 +10,9 @@ Figures, each a ratio measured in this run and printed on its own line starting 
   only sets the robot FMU's inputs, calls ``doStep`` and gets its outputs, for the same
   instances and step (``floor_loop.c``). Targets: at most 3 at N = 16, 1.5 at N = 256. Each
   cost is the slope between runs of T and 2 T (set-up left out).
-* ``dask_speedup_2_over_1``: a check of 64 points on a local Dask cluster of 1 worker over
-  the same on 2 workers (wall time of the runs, the design left out). Target: at least 1.8
+* ``dask_speedup_2_over_1``: a check of 256 points (2 s of the robot each, 8 batches) on a
+  local Dask cluster of 1 worker over the same on 2 workers: wall time of the runs, the design
+  and each worker's one-time start left out (a warm-up check first). Target: at least 1.8
   (on a 2-core machine with nothing else running).
 * ``cli_samples_252_over_0``: ``fmi-pd check scenarios/app3_a1.toml`` with ``--samples 252``
   (256 points) over ``--samples 0`` (4 points), wall time with the design included.
@@ -98,9 +99,16 @@ def per_point_step(function, n: int, stop_time: float) -> float:
 
 
 def dask_check(workers: int, points: int) -> float:
-    scenario = _scenario(0.5)
+    """Wall time of a check of `points` points of app3_a1 (2 s each, 8 batches) on a local
+    cluster of `workers` workers, once the workers are warm: each has run a small check, so
+    that its one-time costs (its fork server, the FMU's extraction, the C loop's load) are
+    left out, as they are over a long check."""
+    scenario = _scenario(2.0)
     sample = box_points(scenario, samples=points - 4, seed=0)
     with dask_executor(None, workers) as executor:
+        warm = _scenario(0.01)
+        check_points(warm, box_points(warm, samples=4 * workers, seed=1), BOUNDS,
+                     batch_size=1, executor=executor)
         start = time.perf_counter()
         check_points(scenario, sample, BOUNDS, batch_size=max(1, points // 8),
                      executor=executor)
@@ -134,7 +142,7 @@ def main() -> None:
     if not args.skip_dask:
         speedups = []
         for _ in range(args.repeats):
-            one, two = dask_check(1, 64), dask_check(2, 64)
+            one, two = dask_check(1, 256), dask_check(2, 256)
             speedups.append(one / two)
         print(f"dask_speedup_2_over_1 {statistics.median(speedups):.2f}")
     if not args.skip_cli:
