@@ -49,6 +49,8 @@ def test_wheel_holds_the_plant_sources(wheel):
         assert f"fmi_pd/plant_models/{model}/model.c" in names
     for source in ("framework_fmi2.c", "fmi_pd_model.h", "framework_fmi3.c"):
         assert f"fmi_pd/plant_models/framework/{source}" in names
+    for loop in sorted((ROOT / "src" / "fmi_pd" / "fmi").glob("*.c")):  # compiled on demand
+        assert f"fmi_pd/fmi/{loop.name}" in names
     shipped = sorted(p.name for p in (ROOT / "scenarios").glob("*.toml"))
     assert shipped and all(f"fmi_pd/scenarios/{name}" in names for name in shipped)
 
@@ -71,6 +73,12 @@ def test_build_works_from_an_installed_wheel(wheel, tmp_path):
                          cwd=workdir, capture_output=True, text=True, env=environment)
     assert run.returncode == 0, run.stderr
     assert (workdir / "fmus" / "ScalarTV.fmu").is_file()
+    # a run of a shipped scenario: the C stepping loop is compiled from the installed sources
+    run = subprocess.run([str(env_dir / "bin" / "fmi-pd"), "simulate",
+                          str(ROOT / "scenarios" / "exA1.toml"), "--out", "out"],
+                         cwd=workdir, capture_output=True, text=True, env=environment)
+    assert run.returncode == 0, run.stderr
+    assert (workdir / "out" / "exA1.csv").is_file()
     where = subprocess.run([str(python), "-c", "import fmi_pd; print(fmi_pd.__file__)"],
                            cwd=workdir, capture_output=True, text=True, env=environment).stdout
     assert str(ROOT) not in where  # the installed copy was used, not the checkout
