@@ -9,6 +9,7 @@ file, table and key, or the variable).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from typing import Sequence
 
@@ -52,7 +53,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     from fmi_pd.plots import plot_majorant
     from fmi_pd.scenario.design_step import design_scenario
 
-    report = design_scenario(args.scenario)
+    report = design_scenario(args.scenario, cache=not args.no_cache)
     if args.json:
         print(json.dumps(report.as_dict(), indent=2))
     else:
@@ -74,7 +75,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     out = output_folder(args.out)
     try:
-        outcome = simulate_scenario(scenario, timeout=args.timeout)
+        outcome = simulate_scenario(scenario, timeout=args.timeout, cache=not args.no_cache)
     except RunsInterrupted as stop:  # keep the rows so far, marked incomplete
         for run in stop.results:
             partial = ScenarioOutcome(scenario, None, run)
@@ -125,7 +126,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
         box = check_scenario(scenario, samples=args.samples, seed=args.seed,
                              workers=args.workers, progress=progress.update,
                              timeout=args.timeout, sampler=args.sampler, scheduler=scheduler,
-                             batch_size=args.batch_size, worst_run=out is not None)
+                             batch_size=args.batch_size, worst_run=out is not None,
+                             cache=not args.no_cache)
     except RunsInterrupted as stop:
         progress.close()
         if junit is not None and stop.results:
@@ -188,7 +190,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from fmi_pd.scenario.reproduce import paper_comparisons, reproduce
 
     progress = Progress("scenarios")
-    report, outcomes = reproduce(args.out, progress=progress.update)
+    report, outcomes = reproduce(args.out, progress=progress.update, cache=not args.no_cache)
     progress.close()
     failed = [o.scenario.name for o in outcomes if not o.run.passed]
     disagree = [f"{c.scenario} {c.key}" for c in paper_comparisons(outcomes) if not c.holds]
@@ -239,6 +241,7 @@ def _parser() -> argparse.ArgumentParser:
     design.add_argument("scenario", help="a scenario .toml file")
     design.add_argument("--json", action="store_true", help="print one JSON object")
     design.add_argument("--plot", metavar="FILE", help="write chi(rho) with rho1, rho2 (PNG)")
+    _no_cache(design)
     design.set_defaults(run=_cmd_design)
 
     simulate = commands.add_parser("simulate", help="co-simulate a scenario: CSV and figures")
@@ -247,6 +250,7 @@ def _parser() -> argparse.ArgumentParser:
     simulate.add_argument("--timeout", type=_seconds, default=None, metavar="SECONDS",
                           help="wall-clock limit of the run and of the design (default: the "
                           "scenario's [scenario] timeout, 600 s)")
+    _no_cache(simulate)
     simulate.set_defaults(run=_cmd_simulate)
 
     check = commands.add_parser("check", help="simulate over the uncertain box and hold the "
@@ -272,6 +276,7 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--timeout", type=_seconds, default=None, metavar="SECONDS",
                        help="wall-clock limit of each run and of the design (default: the "
                        "scenario's [scenario] timeout, 600 s)")
+    _no_cache(check)
     check.set_defaults(run=_cmd_check)
 
     export = commands.add_parser("export", help="write a scenario's controller as a "
@@ -287,12 +292,19 @@ def _parser() -> argparse.ArgumentParser:
 
     reproduce = commands.add_parser("reproduce", help="run every shipped scenario, write REPORT.md")
     reproduce.add_argument("--out", default="results/reproduce", help="output folder")
+    _no_cache(reproduce)
     reproduce.set_defaults(run=_cmd_reproduce)
 
     demo = commands.add_parser("demo", help="build the FMUs, design, co-simulate, check a bound, plot")
     demo.add_argument("--out", default="results/demo", help="output folder (default: results/demo)")
     demo.set_defaults(run=_cmd_demo)
     return parser
+
+
+def _no_cache(command: argparse.ArgumentParser) -> None:
+    command.add_argument("--no-cache", action="store_true",
+                         help="probe the plant FMU for the design even where the probe cache "
+                         "holds the results (the new results replace them)")
 
 
 def _seconds(text: str) -> float:
@@ -305,12 +317,24 @@ def _seconds(text: str) -> float:
     return value
 
 
+def _one_blas_thread() -> None:
+    """One BLAS thread per process, unless the user says otherwise (before numpy loads).
+
+    fmi-pd's matrices are small (a few rows) and its parallel work runs in processes; a BLAS
+    that hands each small call to a pool of threads only waits for them, on a loaded machine
+    ten times longer than the call (the design's L-BFGS-B refinements).
+    """
+    for name in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(name, "1")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code.
 
     SIGINT and SIGTERM stop the command: every child process is ended, partial outputs are
     written marked incomplete, and the exit code is 130.
     """
+    _one_blas_thread()
     from fmi_pd.children import terminate_on_sigterm
 
     args = _parser().parse_args(argv)

@@ -104,18 +104,18 @@ def test_workspace_probe_finds_the_states_by_newton(plant_fmus):
 
 
 def test_instances_are_pooled_and_reconfigured(plant_fmus):
-    """More parameter points than the pool holds: the least recently used instance is reset
-    with new parameters, and gives what a fresh one gives."""
+    """Pointwise: more parameter points than the pool holds: the least recently used instance
+    is reset with new parameters, and gives what a fresh one gives."""
     mapping = mapping_from_table({"fmu": "AGV", "u": ["u"], "d": ["d"], "y": ["y"], "dy": ["dy"],
                                   "uncertain": {"M": [0.5, 1.5], "K": [0.5, 3.5]}})
     disturbance = parameter_box({"d": (-1, 1)})
-    plant = fmu_plant(plant_fmus["AGV"], mapping, disturbance=disturbance)
+    plant = fmu_plant(plant_fmus["AGV"], mapping, disturbance=disturbance, probing="pointwise")
     points = np.column_stack([np.linspace(0.5, 1.5, 40), np.linspace(3.5, 0.5, 40)])
     y, dy, d = np.array([0.3]), np.array([-0.4]), np.array([0.2])
     first = [plant.f(0.0, y, dy, d, p) for p in points]
-    assert len(plant._instances) < len(points)  # reused
+    assert 0 < len(plant._instances) < len(points)  # reused
     again = [plant.f(0.0, y, dy, d, p) for p in points[::-1]]
-    fresh = fmu_plant(plant_fmus["AGV"], mapping, disturbance=disturbance)
+    fresh = fmu_plant(plant_fmus["AGV"], mapping, disturbance=disturbance, probing="pointwise")
     for p, f1, f2 in zip(points, first, again[::-1]):
         expected = (0.2 - p[1] * -0.4 - p[0] * 5.0 * math.sin(0.3)) / p[0]
         assert f1[0] == pytest.approx(expected, rel=1e-12)
@@ -125,15 +125,20 @@ def test_instances_are_pooled_and_reconfigured(plant_fmus):
     fresh.close()
 
 
-def test_close_frees_everything_and_leaves_no_files(plant_fmus, tmp_path):
+@pytest.mark.parametrize("probing", ["batched", "pointwise"])
+def test_close_frees_everything_and_leaves_no_files(plant_fmus, tmp_path, probing):
     set_extraction_root(tmp_path)  # where the FMU is unzipped (this test owns the folder)
     mapping = mapping_from_table({"fmu": "AGV", "u": ["u"], "y": ["y"], "dy": ["dy"],
                                   "uncertain": {"M": [0.5, 1.5]}})
-    plant = fmu_plant(plant_fmus["AGV"], mapping)
+    plant = fmu_plant(plant_fmus["AGV"], mapping, probing=probing)
     plant.F(0.0, np.zeros(1), np.zeros(1), np.array([1.0]))
     plant.F(0.0, np.zeros(1), np.zeros(1), np.array([0.7]))
+    # pointwise: one instance per parameter point; batched: one instance re-initialized
     instances = [inst.fmu for inst in plant._instances.values()]
-    assert len(instances) == 2 and all(fmu.alive for fmu in instances)
+    if probing == "batched":
+        instances.append(plant._batched.fmu)
+    assert len(instances) == {"batched": 1, "pointwise": 2}[probing]
+    assert all(fmu.alive for fmu in instances)
     try:
         assert plant.binary.unzip_dir.is_dir() and plant.binary.unzip_dir.parent == tmp_path
         plant.close()

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from typing import Literal, Union
 
 import numpy as np
+import scipy
 from scipy import optimize
 
 from fmi_pd.design.boxes import ParameterBox, parameter_box
@@ -57,6 +58,10 @@ __all__ = [
 
 #: Relative tolerance of the test ``lambda_min >= 2`` (rounding of ``g_min = 2 / lambda0``).
 POSITIVITY_RTOL = 1e-9
+
+#: Whether L-BFGS-B takes ``workers`` (scipy >= 1.16): a map-like that evaluates the points
+#: of a finite-difference gradient, here all of them in one batch.
+_GRADIENT_WORKERS = tuple(int(v) for v in scipy.__version__.split(".")[:2]) >= (1, 16)
 
 #: A gain: a constant ``(r, m)`` array or a callable ``G(t, y, dy) -> (r, m)``; a callable
 #: with a ``many(t, y, dy) -> (N, r, m)`` method is evaluated in batches.
@@ -372,23 +377,35 @@ class _Evaluator:
             p[self.pfree] = z[nfree_s:]
             return s, p
 
-        def value(z: np.ndarray) -> float:
-            s, p = unpack(z)
-            return float(self.eigs(s[None, :], p[None, :])[0, col])
+        def values(zs: np.ndarray) -> np.ndarray:
+            s = np.repeat(s0[None, :], len(zs), axis=0)
+            p = np.repeat(p0[None, :], len(zs), axis=0)
+            s[:, self.sfree] = zs[:, :nfree_s]
+            p[:, self.pfree] = zs[:, nfree_s:]
+            return self.eigs(s, p)[:, col]
 
         z0 = np.concatenate([s0[self.sfree], p0[self.pfree]])
         # Scale-free objective: g G and G give the same path, so that the check of
         # g_min * G0 finds the point the synthesis found.
-        scale = abs(value(z0)) or 1.0
+        scale = abs(float(values(z0[None, :])[0])) or 1.0
 
         def objective(z: np.ndarray) -> float:
-            return sign * value(z) / scale
+            return sign * float(values(z[None, :])[0]) / scale
+
+        def all_at_once(function, points) -> list[np.ndarray]:
+            """The finite-difference points of a gradient in one evaluation (scipy's
+            ``workers``): the same values as `function` at each, one probe of the plant."""
+            zs = np.array(list(points))
+            return [np.atleast_1d(sign * float(v) / scale) for v in values(zs)]
 
         bounds = list(zip(sbox.lower[self.sfree], sbox.upper[self.sfree])) + list(
             zip(pbox.lower[self.pfree], pbox.upper[self.pfree])
         )
+        options = {"eps": 1e-6}  # FMU-probed F carries ~1e-11 noise
+        if _GRADIENT_WORKERS:
+            options["workers"] = all_at_once
         res = optimize.minimize(objective, z0, method="L-BFGS-B", bounds=bounds,
-                                options={"eps": 1e-6})  # FMU-probed F carries ~1e-11 noise
+                                options=options)
         s, p = unpack(np.clip(res.x, [b[0] for b in bounds], [b[1] for b in bounds]))
         return s, p, sign * scale * float(res.fun), int(res.nfev)
 

@@ -67,6 +67,8 @@ __all__ = [
 ]
 
 MatrixFunction = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+#: ``G0`` at ``N`` points: ``t (N,)``, ``y, dy (N, m)`` -> ``(N, r, m)``.
+BatchFunction = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
 #: The kinds of gain forms: a constant matrix, ``g J^T`` and ``g J^-1`` of the Jacobian the
@@ -89,6 +91,9 @@ class GainForm:
     function : callable or None
         ``G0(t, y, dy)`` for the design's probing; ``None`` for a constant form (and for a
         Jacobian form that only a PD law evaluates, see :meth:`portable`).
+    function_many : callable or None
+        ``G0`` at ``N`` points at once (``t (N,)``, ``y, dy (N, m)`` -> ``(N, r, m)``), which
+        :meth:`many` prefers: the design evaluates the gain on whole grids.
     constant : ndarray or None
         The constant ``G0`` of a constant form.
     square : bool
@@ -106,11 +111,16 @@ class GainForm:
     square: bool = False
     scale: float = 1.0
     kind: str = ""
+    function_many: BatchFunction | None = None
 
     def __post_init__(self) -> None:
         if not self.kind:
             object.__setattr__(self, "kind", "constant" if self.constant is not None
                                else "function")
+        if self.function is None and self.function_many is not None:
+            many = self.function_many
+            object.__setattr__(self, "function", lambda t, y, dy: many(
+                np.array([float(t)]), np.reshape(y, (1, -1)), np.reshape(dy, (1, -1)))[0])
         if self.kind not in GAIN_KINDS:
             raise InputError(f"gain form {self.name!r}: kind must be one of "
                              f"{', '.join(GAIN_KINDS)}, got {self.kind!r}")
@@ -144,12 +154,14 @@ class GainForm:
         """``scale * G0`` at ``N`` points, shape ``(N, r, m)``."""
         if self.constant is not None:
             return np.broadcast_to(self.scale * self.constant, (len(t), *self.constant.shape))
+        if self.function_many is not None:
+            return self.scale * np.asarray(self.function_many(t, y, dy), dtype=float)
         return np.stack([self(t[i], y[i], dy[i]) for i in range(len(t))])
 
     def scaled(self, g: float) -> GainForm:
         """The gain ``g * G0`` as a form (usable wherever a gain is expected)."""
         return GainForm(f"{g:.6g}*{self.name}", self.function, self.constant, self.square,
-                        self.scale * float(g), self.kind)
+                        self.scale * float(g), self.kind, self.function_many)
 
 
 def identity_form(m: int) -> GainForm:
@@ -163,18 +175,25 @@ def diagonal_form(w: Sequence[float]) -> GainForm:
                     constant=np.diag(np.asarray(w, dtype=float)), square=True)
 
 
-def jacobian_transpose_form(J: Callable[[np.ndarray], np.ndarray] | None = None) -> GainForm:
+def jacobian_transpose_form(J: Callable[[np.ndarray], np.ndarray] | None = None,
+                            J_many: Callable[[np.ndarray], np.ndarray] | None = None) -> GainForm:
     """``G0 = J(y)^T`` (Remark 6 (ii), eq. 64); ``J(y)`` is ``m x r`` (None: for a PD law,
-    which reads J from the plant)."""
+    which reads J from the plant). ``J_many(y)``, ``y (N, m)`` -> ``(N, m, r)``, gives it at
+    many points at once (then `J` may be omitted)."""
     function = None if J is None else (lambda t, y, dy: np.asarray(J(y), dtype=float).T)
-    return GainForm("g*J^T", function=function, kind="jacobian_transpose")
+    many = None if J_many is None else (
+        lambda t, y, dy: np.swapaxes(np.asarray(J_many(y), dtype=float), 1, 2))
+    return GainForm("g*J^T", function=function, kind="jacobian_transpose", function_many=many)
 
 
-def jacobian_inverse_form(J: Callable[[np.ndarray], np.ndarray] | None = None) -> GainForm:
-    """``G0 = J(y)^{-1}`` (eq. 65; needs a square ``F``; J None as for
+def jacobian_inverse_form(J: Callable[[np.ndarray], np.ndarray] | None = None,
+                          J_many: Callable[[np.ndarray], np.ndarray] | None = None) -> GainForm:
+    """``G0 = J(y)^{-1}`` (eq. 65; needs a square ``F``; J and J_many as for
     :func:`jacobian_transpose_form`)."""
     function = None if J is None else (lambda t, y, dy: np.linalg.inv(J(y)))
-    return GainForm("g*J^-1", function=function, square=True, kind="jacobian_inverse")
+    many = None if J_many is None else (lambda t, y, dy: np.linalg.inv(J_many(y)))
+    return GainForm("g*J^-1", function=function, square=True, kind="jacobian_inverse",
+                    function_many=many)
 
 
 def constant_form(G0: np.ndarray, name: str = "g*G0") -> GainForm:
@@ -232,7 +251,9 @@ def pseudo_inverse_form(
         return GainForm("g*F^dagger(nominal)",
                         constant=np.linalg.pinv(plant.F(*nominal, p_hat)))
     return GainForm("g*F^dagger(p_hat)",
-                    function=lambda t, y, dy: np.linalg.pinv(plant.F(t, y, dy, p_hat)))
+                    function=lambda t, y, dy: np.linalg.pinv(plant.F(t, y, dy, p_hat)),
+                    function_many=lambda t, y, dy: np.linalg.pinv(
+                        plant.F_many(t, y, dy, np.tile(p_hat, (len(t), 1)))))
 
 
 def _require_square(plant: Plant, form_name: str) -> None:

@@ -11,7 +11,9 @@ exports:
 * :mod:`~fmi_pd.fmi.session`: :func:`load_binary` and :func:`open_fmu`, the one dispatch on
   FMI version and interface, and :func:`initialize` / :func:`handle_event`, the one
   initialization and event iteration of both interfaces;
-* :mod:`~fmi_pd.fmi.info`: the description ``fmi-pd info`` prints.
+* :mod:`~fmi_pd.fmi.info`: the description ``fmi-pd info`` prints;
+* :mod:`~fmi_pd.fmi.probe`: :class:`PointProbe`, one Model Exchange instance evaluated at
+  many points (states, inputs, parameters) by one C call.
 
 The ctypes bindings behind them (:mod:`~fmi_pd.fmi.binding` with :mod:`~fmi_pd.fmi.fmi2` and
 :mod:`~fmi_pd.fmi.fmi3`) are this package's own; see :mod:`~fmi_pd.fmi.binding` for the
@@ -59,6 +61,7 @@ from fmi_pd.fmi.description import (
 )
 from fmi_pd.fmi.fmi2 import FMIError
 from fmi_pd.fmi.info import describe_fmu
+from fmi_pd.fmi.probe import Evaluation, PointProbe, probe_supports
 from fmi_pd.fmi.session import (
     INTERFACES,
     handle_event,
@@ -69,6 +72,7 @@ from fmi_pd.fmi.session import (
 
 __all__ = [
     "Element",
+    "Evaluation",
     "FMIError",
     "FMUArchive",
     "FMUBinaryBase",
@@ -76,6 +80,7 @@ __all__ = [
     "INTERFACES",
     "NUMERIC_TYPES",
     "NumericValues",
+    "PointProbe",
     "REAL_TYPES",
     "TerminateRequested",
     "ValuesBuffer",
@@ -101,6 +106,7 @@ __all__ = [
     "n_states",
     "no_scalar",
     "open_fmu",
+    "probe_supports",
     "provides_directional_derivatives",
     "read_archive",
     "read_description",

@@ -14,16 +14,28 @@ design region over states is probed (the paper's joint box of eqs. 64-65 for wor
 whose outputs are the pose: the pose does not determine the joints, the joints determine
 the pose).
 
-Parameters are fixed in FMI 2.0: each distinct ``p`` gets its own instance (reset and
-re-initialised when the pool of instances is full). ``p`` holds the box parameters, then the
-values of the plant's ``variables``: further parameters that a design region samples.
+Parameters are fixed in FMI 2.0: an instance is initialized again for each distinct ``p``.
+``p`` holds the box parameters, then the values of the plant's ``variables``: further
+parameters that a design region samples.
+
+Two ways of probing, with the same results (to the Newton tolerance where the states are
+found by Newton):
+
+* ``probing="batched"`` (the default): all the points of a call are evaluated by one
+  instance driven by the C loop of :class:`~fmi_pd.fmi.PointProbe` (re-initialized there when
+  a point's parameters change); where the outputs are not states, Newton runs for all the
+  points together, each from the FMU's start states (at the box centre), so that a point's
+  result depends on the point alone, not on the points probed before it. Results can be
+  kept in a :class:`~fmi_pd.plant.memo.ProbeMemo` (:attr:`FMUPlant.memo`) and asked again
+  without probing.
+* ``probing="pointwise"``: the probing before batching, point by point from Python, one
+  instance per parameter vertex (a pool of instances), Newton starting where the
+  instance's previous probe ended. Kept as the reference of the tests and of
+  ``benchmarks/bench_design.py``.
 
 The FMU is opened and initialized through :mod:`fmi_pd.fmi`'s session functions, one code
-path for FMI 2.0 and 3.0. The design evaluates ``F`` and ``f`` at hundreds of thousands of points, each a
-few dozen FMU calls (a Newton iteration on the outputs, directional derivatives), so the
-binary is unzipped and loaded once per plant, and every call passes value references and
-values prepared once per instance (:meth:`~fmi_pd.fmi.binding.FMUInstanceBase.real_values`),
-without building Python lists.
+path for FMI 2.0 and 3.0; the binary is unzipped and loaded once per plant. Variables that
+the C loop cannot address (elements of FMI 3.0 arrays) are probed pointwise.
 """
 
 from __future__ import annotations
@@ -42,6 +54,7 @@ from fmi_pd.errors import InputError
 from fmi_pd.fmi import (
     FMUBinaryBase,
     FMUInstanceBase,
+    PointProbe,
     ValuesBuffer,
     derivative_names,
     find_element,
@@ -49,15 +62,22 @@ from fmi_pd.fmi import (
     load_binary,
     n_states,
     open_fmu,
+    probe_supports,
     provides_directional_derivatives,
     read_archive,
     state_names,
 )
 from fmi_pd.plant.mapping import PlantMapping, check_mapping
+from fmi_pd.plant.memo import ProbeMemo
 
-__all__ = ["FMUPlant", "fmu_plant"]
+__all__ = ["FMUPlant", "fmu_plant", "PROBING"]
+
+#: The ways of probing (see the module docstring).
+PROBING = ("batched", "pointwise")
 
 _MAX_INSTANCES = 16
+#: Newton iterations from the start states before a point is declared unreachable.
+_NEWTON_ITERATIONS = 50
 
 
 class _Jacobian:
@@ -148,6 +168,58 @@ class _Instance:
             self.fmu.free()
 
 
+class _Batched:
+    """The batched probing of a plant: one instance, evaluated at all the points of a call by
+    the C loop of :class:`~fmi_pd.fmi.PointProbe`.
+
+    The instance is initialized with the run's parameters and the box centre; the loop
+    re-initializes it whenever a point's parameters differ from the last ones set. Its start
+    states are where every Newton iteration starts (:attr:`start`).
+    """
+
+    def __init__(self, plant: FMUPlant) -> None:
+        self.plant = plant
+        names = plant._parameter_names
+        varying = (*plant.box.names, *plant.variables)
+        nominal = {**plant.mapping.parameters, **dict(zip(plant.box.names, plant.box.center))}
+        fmu: FMUInstanceBase = open_fmu(plant.binary, "ME", "probe")
+        self.fmu = fmu
+        try:
+            initialize(fmu, 0.0, {n: nominal[n] for n in names if n in nominal})
+            self.start = fmu.get_continuous_states()
+        except BaseException:
+            fmu.free()
+            raise
+        # p's columns go to the varying parameters; the others hold the run's values
+        self.base = np.array([float(nominal.get(n, np.nan)) for n in names])
+        self.columns = [names.index(n) for n in varying]
+        mapping = plant.mapping
+        self.inputs = (*mapping.d, *mapping.u)
+        self.probe = PointProbe(fmu, parameters=names, parameter_values=self.base,
+                                inputs=self.inputs)
+        self.z = (*mapping.y, *mapping.dy)  # the outputs Newton matches
+
+    def parameters(self, p: np.ndarray) -> np.ndarray:
+        """The values of the plant's parameters at points with box and variable values `p`."""
+        values = np.tile(self.base, (len(p), 1))
+        values[:, self.columns] = p
+        return values
+
+    def evaluate(self, t, x, d, p, u=None, **what):
+        """One call of the loop at the points (``u = 0`` unless given)."""
+        n = len(t)
+        if u is None:
+            u = np.zeros((n, self.plant.r))
+        return self.probe.evaluate(n, t=t, states=x, parameters=self.parameters(p),
+                                   inputs=np.concatenate([d, u], axis=1), **what)
+
+    def close(self) -> None:
+        try:
+            self.fmu.terminate()
+        finally:
+            self.fmu.free()
+
+
 class FMUPlant(Plant):
     """eq. 1 of a Model Exchange FMU, for the design code. Use :func:`fmu_plant`.
 
@@ -163,8 +235,11 @@ class FMUPlant(Plant):
     def __init__(self, fmu: str | Path, mapping: PlantMapping,
                  disturbance: ParameterBox | None = None,
                  compensation: tuple[str, ...] = (), *, at_states: bool = False,
-                 variables: Sequence[str] = ()) -> None:
+                 variables: Sequence[str] = (), probing: str = "batched") -> None:
+        if probing not in PROBING:
+            raise InputError(f"probing: must be one of {', '.join(PROBING)}, got {probing!r}")
         self._instances: OrderedDict[tuple[float, ...], _Instance] = OrderedDict()
+        self._batched: _Batched | None = None
         read_archive(fmu).require_binary("ModelExchange")
         self.binary: FMUBinaryBase = load_binary(fmu)  # unzipped once, for every instance
         try:
@@ -173,6 +248,15 @@ class FMUPlant(Plant):
         except BaseException:
             self.binary.close()
             raise
+        names = (*self._parameter_names, *mapping.d, *mapping.u, *mapping.y, *mapping.dy,
+                 *self._compensation, *self._state_names, *self._derivative_names)
+        #: How this plant probes: "batched" unless asked otherwise or a variable is one the
+        #: C loop cannot address (see the module docstring).
+        self.probing = probing if probe_supports(self.binary, names) else "pointwise"
+        #: Probe results kept by point (None: none kept), see :class:`ProbeMemo`.
+        self.memo: ProbeMemo | None = None
+        #: The points evaluated on the FMU so far (not those the memo answered).
+        self.probed = 0
 
     def _take_points(self, at_states: bool, variables: tuple[str, ...]) -> None:
         """How points are set: at the states or the outputs; which parameters follow ``p``."""
@@ -238,6 +322,7 @@ class FMUPlant(Plant):
         self.unzipped = self.binary.unzip_dir
         self._affinity_checked = False
         self._last: tuple | None = None
+        self._last_outputs: tuple | None = None
         self._linear_map: np.ndarray | None = None  # d(y, dy)/dx when it is constant
         self._map_tested = False
 
@@ -263,7 +348,14 @@ class FMUPlant(Plant):
     def start_states(self, p: np.ndarray | None = None) -> np.ndarray:
         """The continuous states the FMU starts with (after initialisation with the run's
         parameters and `p`, the box centre by default), in the order of :attr:`state_names`."""
-        return self._instance(self.box.center if p is None else p).start.copy()
+        p = self.box.center if p is None else np.asarray(p, dtype=float)
+
+        def compute(_) -> np.ndarray:
+            if self.probing == "batched" and np.array_equal(p, self.box.center):
+                return self._prober().start[None, :].copy()
+            return self._instance(p).start[None, :].copy()
+
+        return self._remembered("start", p[None, :], self.nx, compute)[0]
 
     def close(self) -> None:
         """Free every FMU instance, unload the library and remove the extracted files.
@@ -273,6 +365,9 @@ class FMUPlant(Plant):
         try:
             while self._instances:
                 self._instances.popitem(last=False)[1].close()
+            if self._batched is not None:
+                batched, self._batched = self._batched, None
+                batched.close()
         finally:
             binary = getattr(self, "binary", None)
             if binary is not None:
@@ -438,20 +533,174 @@ class FMUPlant(Plant):
         values.get()
         return f + F @ values.array
 
+    # -- batched probing -----------------------------------------------------------
+    def _prober(self) -> _Batched:
+        if self._batched is None:
+            self._batched = _Batched(self)
+        return self._batched
+
+    def _outputs_and_map(self, b: _Batched, t, x, d, p) -> tuple[np.ndarray, np.ndarray]:
+        """``(y, dy)`` and ``d(y, dy)/dx`` at the states `x`: directional derivatives, else
+        forward differences in the states (as the pointwise probe takes them)."""
+        n, nx = len(t), self.nx
+        if self._linear_map is not None:
+            z = b.evaluate(t, x, d, p, outputs=b.z).outputs
+            return z, np.broadcast_to(self._linear_map, (n, *self._linear_map.shape))
+        if self._directional:
+            ev = b.evaluate(t, x, d, p, outputs=b.z, jacobians=[(b.z, self._state_names)])
+            return ev.outputs, ev.jacobians[0]
+        steps = 1e-7 * np.maximum(1.0, np.abs(x))
+        shifted = np.repeat(x[:, None, :], nx + 1, axis=1)  # the point, then one per state
+        shifted[:, 1:, :] += steps[:, None, :] * np.eye(nx)
+        z = b.evaluate(np.repeat(t, nx + 1), shifted.reshape(-1, nx), np.repeat(d, nx + 1, 0),
+                       np.repeat(p, nx + 1, 0), outputs=b.z).outputs.reshape(n, nx + 1, -1)
+        return z[:, 0], np.swapaxes(z[:, 1:] - z[:, :1], 1, 2) / steps[:, None, :]
+
+    def _test_map(self, b: _Batched, t, x, d, p) -> None:
+        """Once: whether ``d(y, dy)/dx`` is the same everywhere (outputs that are the states up
+        to sign and offset, as in third-party FMUs: phiA = phi_rel + phi0), tested at the
+        first point and at a second, shifted one; then it is computed only once."""
+        if self._map_tested:
+            return
+        self._map_tested = True
+        points = np.concatenate([x[:1], x[:1] + 0.37 * np.arange(1, self.nx + 1)])
+        _, C = self._outputs_and_map(b, np.repeat(t[:1], 2), points, np.repeat(d[:1], 2, 0),
+                                     np.repeat(p[:1], 2, 0))
+        if np.allclose(C[0], C[1], rtol=1e-10, atol=1e-12):
+            self._linear_map = np.array(C[0])
+
+    def _newton(self, b: _Batched, t, target, d, p) -> tuple[np.ndarray, np.ndarray]:
+        """The states whose outputs ``(y, dy)`` are `target`, and ``d(y, dy)/dx`` there.
+
+        Newton for all the points together, each from the start states :attr:`_Batched.start`:
+        a point's states depend on the point alone, not on the order of the points.
+        """
+        n, m = len(t), self.m
+        x = np.tile(b.start, (n, 1))
+        self._test_map(b, t, x, d, p)
+        tolerance = 1e-12 * (1.0 + np.abs(target).max(axis=1))
+        C = np.empty((n, 2 * m, self.nx))
+        todo = np.arange(n)
+        for _ in range(_NEWTON_ITERATIONS):
+            z, C_todo = self._outputs_and_map(b, t[todo], x[todo], d[todo], p[todo])
+            residual = target[todo] - z
+            done = np.abs(residual).max(axis=1) <= tolerance[todo]
+            C[todo[done]] = C_todo[done]
+            todo, C_todo, residual = todo[~done], C_todo[~done], residual[~done]
+            if not todo.size:
+                return x, C
+            try:
+                x[todo] += np.linalg.solve(C_todo, residual[:, :, None])[:, :, 0]
+            except np.linalg.LinAlgError:
+                singular = next(i for i, Ci in zip(todo, C_todo)
+                                if np.linalg.matrix_rank(Ci) < len(Ci))
+                raise InputError(f"{self.name}: the outputs y, dy do not determine the states "
+                                 f"near y = {target[singular, :m]}, dy = "
+                                 f"{target[singular, m:]} (singular d(y, dy)/dx)") from None
+        i = todo[0]
+        raise InputError(f"{self.name}: no states give y = {target[i, :m]}, dy = "
+                         f"{target[i, m:]} (Newton did not converge)")
+
+    def _probe_many(self, t, y, dy, d, p,
+                    names: tuple[str, ...] = ()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(F, f, outputs)`` at `n` points: ``f`` compensated, `outputs` the variables
+        `names` there (``u = 0``)."""
+        b = self._prober()
+        n, m, r = len(t), self.m, self.r
+        self.probed += n
+        C = None
+        if self.at_states:
+            x = np.concatenate([y, dy], axis=1)
+        elif self._direct:
+            x = np.zeros((n, self.nx))
+            x[:, self._z_index] = np.concatenate([y, dy], axis=1)
+        else:
+            x, C = self._newton(b, t, np.concatenate([y, dy], axis=1), d, p)
+        if not self._direct and C is None:  # at the states, outputs of the states
+            self._test_map(b, t, x, d, p)
+            C = self._outputs_and_map(b, t, x, d, p)[1]
+        dz = self._dy_rows if self._direct else C[:, m:, :]  # d dy / d x
+
+        def ddy(dx: np.ndarray) -> np.ndarray:
+            return dx[:, self._dy_index] if self._direct else _times(dz, dx)
+
+        jacobians = [(self._derivative_names, self.mapping.u)] if self._directional else []
+        ev = b.evaluate(t, x, d, p, derivatives=True, outputs=(*self._compensation, *names),
+                        jacobians=jacobians)
+        f = ddy(ev.derivatives)
+        if self._directional:  # d ddy / d u_j = (d dy / d x) (d x' / d u_j)
+            F = dz @ ev.jacobians[0]
+        else:
+            F = np.empty((n, m, r))
+            for j in range(r):
+                unit = np.zeros((n, r))
+                unit[:, j] = 1.0
+                F[:, :, j] = ddy(b.evaluate(t, x, d, p, u=unit, derivatives=True).derivatives) - f
+        if not self._affinity_checked:
+            self._check_affinity(b, (t[:1], x[:1], d[:1], p[:1]), ddy, F[0], f[0])
+        values = ev.outputs if ev.outputs is not None else np.zeros((n, 0))
+        k = len(self._compensation)
+        if k:  # f plus F u_c when the controller adds plant outputs u_c (gravity, law 70)
+            f = f + _times(F, values[:, :k])
+        return F, f, values[:, k:]
+
+    def _check_affinity(self, b: _Batched, point, ddy, F: np.ndarray, f: np.ndarray) -> None:
+        """Once: ``ddy`` at ``u = 2 e_j`` is ``f + 2 F e_j`` (eq. 1 is affine in ``u``)."""
+        self._affinity_checked = True
+        t, x, d, p = point
+        for j in range(self.r):
+            twice = np.zeros((1, self.r))
+            twice[0, j] = 2.0
+            value = ddy(b.evaluate(t, x, d, p, u=twice, derivatives=True).derivatives)[0] - f
+            if not np.allclose(value, 2.0 * F[:, j], rtol=1e-6, atol=1e-9):
+                warnings.warn(f"{self.name}: ddy is not affine in {self.mapping.u[j]!r} "
+                              f"(eq. 1 assumes y'' = F u + f); F is its local slope at u = 0",
+                              stacklevel=6)
+
+    # -- what the design asks ----------------------------------------------------------
+    def _remembered(self, kind: str, keys: np.ndarray, width: int, compute) -> np.ndarray:
+        """``compute(rows)`` (a ``(len(rows), width)`` array) at the points `keys`, except
+        the rows the memo holds."""
+        if self.memo is None:
+            return compute(np.arange(len(keys)))
+        known, values = self.memo.lookup(kind, keys, width)
+        missing = np.flatnonzero(~known)
+        if missing.size:
+            values[missing] = compute(missing)
+            self.memo.store(kind, keys[missing], values[missing])
+        return values
+
     # The design code asks F_many and f_many at the same points one after the other: one
     # probe gives both, so the last batch is kept.
     def _batch(self, t, y, dy, d, p) -> tuple[np.ndarray, np.ndarray]:
-        key = (np.asarray(t).tobytes(), np.asarray(y).tobytes(), np.asarray(dy).tobytes(),
-               np.asarray(p).tobytes(), np.asarray(d).tobytes())
+        t, y, dy, d, p = _points(len(t), t, y, dy, d, p)
+        key = (t.tobytes(), y.tobytes(), dy.tobytes(), p.tobytes(), d.tobytes())
         if self._last is not None and self._last[0] == key:
             return self._last[1]
+        m, r = self.m, self.r
+
+        def compute(rows: np.ndarray) -> np.ndarray:
+            if self.probing == "batched":
+                F, f, _ = self._probe_many(t[rows], y[rows], dy[rows], d[rows], p[rows])
+            else:
+                F, f = self._pointwise(t[rows], y[rows], dy[rows], d[rows], p[rows])
+            return np.concatenate([F.reshape(len(rows), m * r), f], axis=1)
+
+        values = self._remembered("F f", np.concatenate([t[:, None], y, dy, d, p], axis=1),
+                                  m * r + m, compute)
+        result = (values[:, : m * r].reshape(-1, m, r), values[:, m * r:])
+        self._last = (key, result)
+        return result
+
+    def _pointwise(self, t, y, dy, d, p) -> tuple[np.ndarray, np.ndarray]:
+        """``(F, f)`` point by point (the reference of the batched probing)."""
         F = np.zeros((len(t), self.m, self.r))
         f = np.zeros((len(t), self.m))
+        self.probed += len(t)
         for i in range(len(t)):  # compensate right after each probe, at its point
             inst = self._instance(p[i])
             F_i, f_i = self._probe(inst, t[i], y[i], dy[i], d[i])
             F[i], f[i] = F_i, self._compensated(inst, F_i, f_i)
-        self._last = (key, (F, f))
         return F, f
 
     def _default_d(self, n: int) -> np.ndarray:
@@ -464,34 +713,89 @@ class FMUPlant(Plant):
     def f_many(self, t, y, dy, d, p) -> np.ndarray:
         return self._batch(t, y, dy, d, p)[1]
 
-    def outputs_at(self, t: float, y: np.ndarray, dy: np.ndarray, p: np.ndarray,
-                   names: tuple[str, ...]) -> np.ndarray:
-        """The FMU's variables `names` at the point ``(t, y, dy)`` with parameters `p`.
+    def outputs_many(self, t: np.ndarray, y: np.ndarray, dy: np.ndarray, p: np.ndarray,
+                     names: Sequence[str]) -> np.ndarray:
+        """The FMU's variables `names` at `n` points ``(t, y, dy)`` with parameters `p`,
+        shape ``(n, len(names))``.
 
-        The inputs are ``u = 0`` and ``d`` at the centre of its box. Only the outputs are
-        read: ``ddy`` is not needed here, so neither the derivatives nor ``d(y, dy)/dx`` at
-        the point are computed.
+        The inputs are ``u = 0`` and ``d`` at the centre of its box.
         """
+        names = tuple(names)
+        n = len(t)
+        t, y, dy, d, p = _points(n, t, y, dy, self._default_d(n), p)
+        key = (names, t.tobytes(), y.tobytes(), dy.tobytes(), p.tobytes())
+        if self._last_outputs is not None and self._last_outputs[0] == key:
+            return self._last_outputs[1]
+
+        def compute(rows: np.ndarray) -> np.ndarray:
+            if self.probing == "batched":
+                return self._outputs_many(t[rows], y[rows], dy[rows], d[rows], p[rows], names)
+            self.probed += len(rows)
+            return np.array([self._outputs_at(t[i], y[i], dy[i], d[i], p[i], names)
+                             for i in rows]).reshape(len(rows), len(names))
+
+        values = self._remembered("outputs " + " ".join(names),
+                                  np.concatenate([t[:, None], y, dy, p], axis=1), len(names),
+                                  compute)
+        self._last_outputs = (key, values)
+        return values
+
+    def _outputs_many(self, t, y, dy, d, p, names: tuple[str, ...]) -> np.ndarray:
+        """Batched :meth:`outputs_many`: only the outputs are read (no derivatives)."""
+        b = self._prober()
+        self.probed += len(t)
+        if self.at_states:
+            x = np.concatenate([y, dy], axis=1)
+        elif self._direct:
+            x = np.zeros((len(t), self.nx))
+            x[:, self._z_index] = np.concatenate([y, dy], axis=1)
+        else:
+            x = self._newton(b, t, np.concatenate([y, dy], axis=1), d, p)[0]
+        return b.evaluate(t, x, d, p, outputs=names).outputs
+
+    def _outputs_at(self, t, y, dy, d, p, names: tuple[str, ...]) -> np.ndarray:
+        """:meth:`outputs_many` at one point, pointwise: only the outputs are read, so neither
+        the derivatives nor ``d(y, dy)/dx`` at the point are computed."""
         inst = self._instance(p)
-        d = self.disturbance.center if self.disturbance.mu else np.zeros(0)
         self._place(inst, t, y, dy, d, self._u_zero)
         values = inst.output_values(tuple(names))
         values.get()
         return values.array.copy()
 
+    def outputs_at(self, t: float, y: np.ndarray, dy: np.ndarray, p: np.ndarray,
+                   names: tuple[str, ...]) -> np.ndarray:
+        """:meth:`outputs_many` at one point ``(t, y, dy)``, shape ``(len(names),)``."""
+        return self.outputs_many(np.array([float(t)]), np.reshape(y, (1, -1)),
+                                 np.reshape(dy, (1, -1)), np.reshape(p, (1, -1)), names)[0]
+
     def F(self, t: float, y: np.ndarray, dy: np.ndarray, p: np.ndarray) -> np.ndarray:
-        d = self.disturbance.center if self.disturbance.mu else np.zeros(0)
-        return self._probe(self._instance(p), t, y, dy, d)[0]
+        return self.F_many(np.array([float(t)]), np.reshape(y, (1, -1)), np.reshape(dy, (1, -1)),
+                           np.reshape(p, (1, -1)))[0]
 
     def f(self, t: float, y: np.ndarray, dy: np.ndarray, d: np.ndarray, p: np.ndarray) -> np.ndarray:
-        inst = self._instance(p)
-        return self._compensated(inst, *self._probe(inst, t, y, dy, d))
+        return self.f_many(np.array([float(t)]), np.reshape(y, (1, -1)), np.reshape(dy, (1, -1)),
+                           np.reshape(d, (1, -1)), np.reshape(p, (1, -1)))[0]
+
+
+def _points(n: int, t, y, dy, d, p) -> tuple[np.ndarray, ...]:
+    """The arrays of `n` points as C-contiguous float arrays: ``t (n,)``, the others
+    ``(n, k)``."""
+    def rows(a) -> np.ndarray:
+        a = np.ascontiguousarray(a, dtype=float)
+        return a.reshape(n, a.size // n if n else 0)
+
+    return (np.ascontiguousarray(t, dtype=float).reshape(n), *map(rows, (y, dy, d, p)))
+
+
+def _times(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Batched ``A @ x`` for ``A (n, i, j)`` (or one ``(i, j)``) and ``x (n, j)``."""
+    return (A @ x[:, :, None])[:, :, 0]
 
 
 def fmu_plant(fmu: str | Path, mapping: PlantMapping,
               disturbance: ParameterBox | None = None,
               compensation: tuple[str, ...] = (), *, at_states: bool = False,
-              variables: Sequence[str] = ()) -> FMUPlant:
+              variables: Sequence[str] = (), probing: str = "batched") -> FMUPlant:
     """The plant of eq. 1 probed from a Model Exchange FMU under a :class:`PlantMapping`.
 
     Parameters
@@ -513,6 +817,9 @@ def fmu_plant(fmu: str | Path, mapping: PlantMapping,
     variables : sequence of str, optional
         Parameters (not in the box) whose values follow the box parameters in ``p``: a design
         region samples them.
+    probing : {"batched", "pointwise"}
+        How the points are evaluated (see the module docstring): all the points of a call by
+        one C loop, or one by one from Python (the reference of tests and benchmarks).
 
     Returns
     -------
@@ -521,4 +828,4 @@ def fmu_plant(fmu: str | Path, mapping: PlantMapping,
         and the unzipped files.
     """
     return FMUPlant(fmu, mapping, disturbance, compensation, at_states=at_states,
-                    variables=variables)
+                    variables=variables, probing=probing)

@@ -67,6 +67,7 @@ from fmi_pd.fmi import read_archive, read_description
 from fmi_pd.plant import FMUPlant, estimate_positivity, fmu_plant
 from fmi_pd.scenario.factories import build_loop, make_reference, plant_fmu_path, spec_gain
 from fmi_pd.scenario.format import DesignSpec, Scenario, load_scenario
+from fmi_pd.scenario.probe_cache import ProbeCache
 
 __all__ = ["DesignReport", "design_scenario"]
 
@@ -259,16 +260,23 @@ def _region(scenario: Scenario, name: str, table: Mapping[str, Any], base: FMUPl
 
 class _Plants:
     """The plant FMU probed each way a design needs (at its outputs or states, with sampled
-    parameters), made on first use and closed together."""
+    parameters), made on first use and closed together; each keeps its probe results in
+    the probe cache's entry `cache` (when given)."""
 
-    def __init__(self, fmu, scenario: Scenario, disturbance, compensation) -> None:
+    def __init__(self, fmu, scenario: Scenario, disturbance, compensation,
+                 probing: str, cache: ProbeCache | None) -> None:
         self.args = (fmu, scenario.plant, disturbance, compensation)
+        self.probing, self.cache = probing, cache
         self.made: dict[tuple, FMUPlant] = {}
 
     def get(self, at_states: bool = False, variables: tuple[str, ...] = ()) -> FMUPlant:
         key = (at_states, variables)
         if key not in self.made:
-            self.made[key] = fmu_plant(*self.args, at_states=at_states, variables=variables)
+            plant = self.made[key] = fmu_plant(*self.args, at_states=at_states,
+                                               variables=variables, probing=self.probing)
+            if self.cache is not None and plant.probing == "batched":
+                plant.memo = self.cache.memo(f"at_states={at_states} "
+                                             f"variables={','.join(variables)}")
         return self.made[key]
 
     def close(self) -> None:
@@ -293,10 +301,13 @@ def _form(spec: DesignSpec, plant: FMUPlant, scenario: Scenario):
         raise InputError(f"{scenario.path} [design] form {spec.form!r}: needs [plant] jacobian")
     center = plant.box.center
 
-    def J(y: np.ndarray) -> np.ndarray:  # at states: y is the first half of the states
-        return plant.outputs_at(0.0, y, np.zeros(m), center, names).reshape(m, m)
+    def J_many(y: np.ndarray) -> np.ndarray:  # at states: y is the first half of the states
+        n = len(y)
+        return plant.outputs_many(np.zeros(n), y, np.zeros((n, m)), np.tile(center, (n, 1)),
+                                  names).reshape(n, m, m)
 
-    return jacobian_transpose_form(J) if spec.form == "jacobian_transpose" else jacobian_inverse_form(J)
+    return (jacobian_transpose_form if spec.form == "jacobian_transpose"
+            else jacobian_inverse_form)(J_many=J_many)
 
 
 def _point(point: OperatingPoint, where: _Region, plant: FMUPlant) -> dict[str, Any]:
@@ -357,6 +368,38 @@ def _checked(design: _RegionDesign, g: float | None) -> _RegionDesign:
         "worst_point": _point(check.worst_point, design.where, design.plant),
         "refined": _refined(check, design.where, design.plant)}
     return design
+
+
+def _majorant(scenario: Scenario, plant: FMUPlant, gain: GainForm,
+              store: ProbeCache | None) -> tuple[MajorantCurve, Any, str]:
+    """The eq. 51 curve of the gain along the reference, its Theorem 2 bounds (None, and why,
+    when ``chi > 0`` on the whole grid: ``a`` too small for this reference); from the probe
+    cache when it holds them."""
+    spec = scenario.design
+    settings = {"gain": [gain.name, gain.kind, gain.scale, gain.constant], "design": spec,
+                "reference": scenario.reference, "stop_time": scenario.stop_time}
+    kept = store.majorant(settings) if store is not None else None
+    if kept is not None:
+        return kept
+    reference = make_reference(scenario.reference, plant.m)
+    rho = np.linspace(0.0, spec.rho_max, spec.n_rho)
+    memo, plant.memo = plant.memo, None  # its points are not kept one by one: see there
+    bounds, why = None, ""
+    try:
+        curve = majorant_curve(plant, gain, reference, spec.a, rho,
+                               tf=spec.tf or scenario.stop_time,
+                               velocity_noise=spec.velocity_noise, n_samples=spec.samples,
+                               seed=spec.seed)
+        try:
+            bounds = tracking_bounds(curve)
+        except InputError as exc:  # chi > 0 everywhere: a too small for this reference
+            why = str(exc)
+    finally:
+        plant.memo = memo
+    curve = replace(curve, evaluate=None)  # it probes the plant: not for the report
+    if store is not None:
+        store.keep_majorant(settings, curve, bounds, why)
+    return curve, bounds, why
 
 
 # ---------------------------------------------------------- CS-only plants --
@@ -517,9 +560,20 @@ def _stability_only(scenario: Scenario) -> DesignReport:
 
 # ------------------------------------------------------------------ design --
 
-def design_scenario(scenario: Scenario | str, majorant: bool = True) -> DesignReport:
+def design_scenario(scenario: Scenario | str, majorant: bool = True, *,
+                    probing: str = "batched", cache: bool = True) -> DesignReport:
     """Design a scenario's gain and bounds, and its stability thresholds (see the module
     docstring).
+
+    Parameters
+    ----------
+    probing : {"batched", "pointwise"}
+        How the plant FMU is probed (:func:`~fmi_pd.plant.fmu_plant`): "pointwise" is the
+        probing before batching, the reference of ``benchmarks/bench_design.py``.
+    cache : bool
+        Answer the probes from the probe cache where it holds them, and keep the new ones
+        there (:mod:`fmi_pd.scenario.probe_cache`; batched probing only); False probes
+        everything (and keeps the results).
 
     Raises
     ------
@@ -547,18 +601,28 @@ def design_scenario(scenario: Scenario | str, majorant: bool = True) -> DesignRe
     elif cs_state == "cannot":
         report = _uncertified(scenario, _cannot_certify(fmu, "cannot"))
     else:
-        report = _probed_design(scenario, fmu, majorant)
+        report = _probed_design(scenario, fmu, majorant, probing, cache)
     if scenario.stability is not None:
         rows, summary = _stability(scenario)
         report = replace(report, thresholds=tuple(rows), stability=summary)
     return report
 
 
-def _probed_design(scenario: Scenario, fmu, majorant: bool) -> DesignReport:
+def _probe_cache(scenario: Scenario, fmu, read: bool) -> ProbeCache:
+    """The probe cache's entry of the scenario's design (`read` False: start it empty)."""
+    spec = scenario.design
+    probes = {k: getattr(spec, k) for k in ("region", "regions", "samples", "seed",
+                                            "structure", "disturbance", "compensation")}
+    return ProbeCache.for_design(fmu, scenario.plant, scenario.plant_start, probes, read=read)
+
+
+def _probed_design(scenario: Scenario, fmu, majorant: bool, probing: str,
+                   cache: bool) -> DesignReport:
     spec = scenario.design
     disturbance = parameter_box(dict(spec.disturbance)) if spec.disturbance else None
     compensation = scenario.plant.gravity if spec.compensation == "gravity" else ()
-    plants = _Plants(fmu, scenario, disturbance, compensation)
+    store = _probe_cache(scenario, fmu, read=cache) if probing == "batched" else None
+    plants = _Plants(fmu, scenario, disturbance, compensation, probing, store)
     try:
         base = plants.get()
         form = _form(spec, base, scenario)
@@ -575,23 +639,17 @@ def _probed_design(scenario: Scenario, fmu, majorant: bool) -> DesignReport:
         if feasible and majorant:
             if scenario.reference is None:
                 raise InputError(f"{scenario.path} [design]: the majorant needs a [reference]")
-            reference = make_reference(scenario.reference, base.m)
-            rho = np.linspace(0.0, spec.rho_max, spec.n_rho)
-            curve = majorant_curve(base, form.scaled(g), reference, spec.a, rho,
-                                   tf=spec.tf or scenario.stop_time,
-                                   velocity_noise=spec.velocity_noise,
-                                   n_samples=spec.samples, seed=spec.seed)
-            try:
-                bounds = tracking_bounds(curve)
-            except InputError as exc:  # chi > 0 everywhere: a too small for this reference
-                message = f"{message}; no bound: {exc}"
-            curve = replace(curve, evaluate=None)  # it probes the plant: not for the report
+            curve, bounds, why = _majorant(scenario, base, form.scaled(g), store)
+            if why:
+                message = f"{message}; no bound: {why}"
         elif not feasible:
             message = (f"G = {g if g is not None else 'any g'} * {form.name} fails the positivity "
                        f"condition (eq. 2): margin {check.margin:.4g}; {synthesis.message}")
         first = designs[0].summary
     finally:
         plants.close()
+    if store is not None:
+        store.save()
     return DesignReport(
         scenario=scenario.name, form=form.name, g=g, g_min=synthesis.g_min, feasible=feasible,
         margin=float(check.margin), worst_point=first["worst_point"], guarantee=check.guarantee,

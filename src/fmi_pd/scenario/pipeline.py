@@ -82,23 +82,26 @@ class BoxOutcome:
         return [worst_case(i, check, self.runs) for i, check in enumerate(self.scenario.checks)]
 
 
-def _design_in_child(scenario: Scenario, extractions: str) -> DesignReport:
+def _design_in_child(scenario: Scenario, extractions: str, cache: bool) -> DesignReport:
     set_extraction_root(extractions)
-    return design_scenario(scenario)
+    return design_scenario(scenario, cache=cache)
 
 
-def design_if_needed(scenario: Scenario, timeout: float | None = None) -> DesignReport | None:
+def design_if_needed(scenario: Scenario, timeout: float | None = None,
+                     cache: bool = True) -> DesignReport | None:
     """The scenario's design when it has a ``[design]`` (or a ``[stability]``) table, else
     None.
 
     The design probes the plant FMU, so it runs in a child process too (a crash or a hang
-    there is an error naming the design, not the end of the command).
+    there is an error naming the design, not the end of the command). `cache`: use the probe
+    cache (:mod:`fmi_pd.scenario.probe_cache`; False: probe everything again).
     """
     if scenario.design is None and scenario.stability is None:
         return None
     scenario_fmus(scenario)  # refuse a bad FMU here, with exit 2
     try:
-        (ended,) = run_in_children(_design_in_child, [(scenario, str(extraction_root()))],
+        (ended,) = run_in_children(_design_in_child,
+                                   [(scenario, str(extraction_root()), cache)],
                                    timeout=scenario.timeout if timeout is None else timeout)
     except Interrupted:
         raise RunsInterrupted([]) from None
@@ -113,11 +116,11 @@ def _unbounded(design: DesignReport | None) -> str:
 
 
 def simulate_scenario(scenario: Scenario, design: DesignReport | None = None,
-                      timeout: float | None = None) -> ScenarioOutcome:
-    """Design (if needed, unless `design` is given), run at the scenario's parameters (in a
-    child process), check."""
+                      timeout: float | None = None, cache: bool = True) -> ScenarioOutcome:
+    """Design (if needed, unless `design` is given; `cache` as for :func:`design_if_needed`),
+    run at the scenario's parameters (in a child process), check."""
     if design is None:
-        design = design_if_needed(scenario, timeout)
+        design = design_if_needed(scenario, timeout, cache)
     (run,) = run_points(scenario, [{}], design.bounds if design else {}, timeout=timeout,
                         unbounded=_unbounded(design), gain=design.gain if design else None)
     return ScenarioOutcome(scenario, design, run)
@@ -134,16 +137,17 @@ def check_scenario(scenario: Scenario, samples: int = 0, seed: int = 0,
                    progress: Callable[[int, int], None] | None = None,
                    timeout: float | None = None, sampler: str = "uniform",
                    scheduler: str | None = None, batch_size: int | None = None,
-                   worst_run: bool = False) -> BoxOutcome:
+                   worst_run: bool = False, cache: bool = True) -> BoxOutcome:
     """Design once for the whole box, then run and check at every point of it: the box's
     vertices and `samples` points drawn by `sampler` with `seed`.
 
     The points run in batches (lockstep runs of many points, each in a child process): on
     the Dask cluster at `scheduler`, else on a local Dask cluster of `workers` processes
     (one per core by default) when there is more than one batch, else in a child of this
-    process. `worst_run` simulates the worst point again, whole, for its figures.
+    process. `worst_run` simulates the worst point again, whole, for its figures. `cache`
+    as for :func:`design_if_needed`.
     """
-    design = design_if_needed(scenario, timeout)
+    design = design_if_needed(scenario, timeout, cache)
     points = box_points(scenario, samples, seed, sampler)
     workers = workers if workers is not None else (os.cpu_count() or 1)
     size = batch_size or default_batch_size(len(points), workers)

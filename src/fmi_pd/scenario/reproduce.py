@@ -173,15 +173,17 @@ def write_report(outcomes: list[ScenarioOutcome], path: Path) -> Path:
 
 
 def reproduce(out_dir: str | Path = "results/reproduce", scenarios: list[Path] | None = None,
-              progress: Callable[[int, int], None] | None = None) -> tuple[Path, list[ScenarioOutcome]]:
-    """Run (and design) every scenario, write figures and REPORT.md into `out_dir`."""
+              progress: Callable[[int, int], None] | None = None,
+              cache: bool = True) -> tuple[Path, list[ScenarioOutcome]]:
+    """Run (and design) every scenario, write figures and REPORT.md into `out_dir` (`cache`:
+    use the probe cache, :mod:`fmi_pd.scenario.probe_cache`)."""
     out = Path(out_dir)
     figures_dir = out / "figures"
     figures_dir.mkdir(parents=True, exist_ok=True)
     paths = scenarios or shipped_scenarios()
     outcomes = []
     for i, path in enumerate(paths):
-        outcome = simulate_scenario(load_scenario(path))
+        outcome = simulate_scenario(load_scenario(path), cache=cache)
         write_outputs(outcome, figures_dir, csv=False)
         outcomes.append(outcome)
         if progress:
