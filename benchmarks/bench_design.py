@@ -1,90 +1,124 @@
-"""Benchmark of the design core on the robot of Application 3 (4 payload vertices).
+"""Design time of every shipped scenario: batched probing against the pointwise probing before
+it, the probe cache, and ``fmi-pd reproduce``.
 
-Times the gain synthesis (eqs. 62-64) and the eq. 51 majorant curve of law 68 (50 values of
-rho, G_a = 7.963 I, a = 25) and prints the medians of several runs. Target: the curve in
-under 2 s.
+Figures, each on its own line starting with its name (medians of interleaved repeats, all
+measured in this run; in-process design times, the plant FMU already built):
 
-The robot is ``tests/test_design_robot.Eq60Robot`` (batched dynamics identified exactly from
-``tests/robot_reference.py``)::
+* ``design_<scenario>_seconds``: ``design_scenario`` with batched probing and no probe cache
+  (everything probed). Target: at most 2 s.
+* ``design_<scenario>_pointwise_seconds`` and ``design_<scenario>_speedup``: the same design
+  probed point by point (``probing="pointwise"``, the probing before batching), and its ratio
+  to the batched one.
+* ``design_<scenario>_cached_seconds``: the design again with the probe cache holding its
+  probes (a second ``fmi-pd design`` of an unchanged scenario).
+* ``design_<scenario>_same``: 1 when the two probings give the same headline numbers (g_min,
+  margin, rho1, rho2, bounds, settling times) to a relative 1e-7, else 0.
+* with ``--reproduce``: ``reproduce_seconds``, the wall time of ``fmi-pd reproduce
+  --no-cache`` (every design probed, as with an empty probe cache; FMUs already built).
+  Target: at most 60 s on 2 cores.
 
-    PYTHONPATH=src python benchmarks/bench_design.py [--runs 5]
+Run: ``python benchmarks/bench_design.py [--repeats R] [--scenarios a,b] [--skip-pointwise]
+[--reproduce]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+from fmi_pd.scenario import probe_cache
+from fmi_pd.scenario.design_step import design_scenario
+from fmi_pd.scenario.factories import plant_fmu_path
+from fmi_pd.scenario.format import load_scenario
+from fmi_pd.scenario.reproduce import shipped_scenarios
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from test_design_robot import (  # noqa: E402
-    ALL_CONFIGURATIONS,
-    WORKSPACE_REGION,
-    Eq60Robot,
-    jac,
-    joint_reference,
-)
-
-from fmi_pd.design import (  # noqa: E402
-    diagonal_form,
-    identity_form,
-    jacobian_transpose_form,
-    majorant_curve,
-    state_region,
-    synthesize_gain,
-    tracking_bounds,
-)
-
-TARGET_CURVE_S = 2.0
+HEADLINE = ("g_min", "margin", "rho1", "rho2", "a_breve", "e_bound", "de_bound", "t5", "t50")
 
 
-def timed(fn, runs: int):
-    times, result = [], None
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), result
+def probed_scenarios() -> list[Path]:
+    """The shipped scenarios whose design probes the plant FMU (a ``[design]`` table)."""
+    return [p for p in shipped_scenarios() if load_scenario(p).design is not None]
+
+
+def timed(function):
+    start = time.perf_counter()
+    result = function()
+    return time.perf_counter() - start, result
+
+
+def same(a, b, rtol: float = 1e-7) -> bool:
+    for key in HEADLINE:
+        x, y = getattr(a, key), getattr(b, key)
+        if x is None or y is None:
+            if x is not y:
+                return False
+        elif not (x == y or math.isclose(x, y, rel_tol=rtol, abs_tol=1e-12)):
+            return False
+    return True
+
+
+def bench_scenario(path: Path, repeats: int, pointwise: bool, cache: Path) -> None:
+    name = path.stem
+    scenario = load_scenario(path)
+    plant_fmu_path(scenario)  # built before timing
+    design_scenario(scenario, cache=False)  # compiles the probing loop once, warms imports
+    new, old, cached = [], [], []
+    reports = {}
+    for _ in range(repeats):  # interleaved
+        seconds, reports["batched"] = timed(lambda: design_scenario(scenario, cache=False))
+        new.append(seconds)
+        if pointwise:
+            seconds, reports["pointwise"] = timed(
+                lambda: design_scenario(scenario, probing="pointwise"))
+            old.append(seconds)
+        seconds, _ = timed(lambda: design_scenario(scenario))  # the cache holds the probes
+        cached.append(seconds)
+    print(f"design_{name}_seconds {statistics.median(new):.3f}")
+    if pointwise:
+        print(f"design_{name}_pointwise_seconds {statistics.median(old):.3f}")
+        print(f"design_{name}_speedup {statistics.median(old) / statistics.median(new):.2f}")
+        print(f"design_{name}_same {int(same(reports['batched'], reports['pointwise']))}")
+    print(f"design_{name}_cached_seconds {statistics.median(cached):.3f}", flush=True)
+
+
+def bench_reproduce() -> None:
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        done = subprocess.run([sys.executable, "-m", "fmi_pd.cli", "reproduce", "--no-cache",
+                               "--out", out], capture_output=True, text=True)
+        seconds = time.perf_counter() - start
+    if done.returncode not in (0, 1):  # 1: a check failed, still a full run
+        print(done.stderr, file=sys.stderr)
+    print(f"reproduce_seconds {seconds:.1f}")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=5, help="runs per figure (median)")
+    parser.add_argument("--repeats", type=int, default=3, help="repeats per figure (median)")
+    parser.add_argument("--scenarios", default="", help="comma-separated names (default: all "
+                        "shipped scenarios with a [design])")
+    parser.add_argument("--skip-pointwise", action="store_true",
+                        help="no pointwise designs (minutes for the workspace robot)")
+    parser.add_argument("--reproduce", action="store_true", help="time fmi-pd reproduce too")
     args = parser.parse_args(argv)
-    robot = Eq60Robot()
-    joint, workspace = robot.joint_plant(), robot.workspace_plant()
-    print(f"robot: {len(joint.box.vertices())} payload vertices, {args.runs} runs each")
-
-    # (label, plant, form, region, samples, structure) as in tests/test_design_robot.py
-    cases = [
-        ("G_a = g I (all configurations)", joint, identity_form(3), ALL_CONFIGURATIONS, 1000,
-         "sampled"),
-        ("G_b = g diag(3,2,1)", joint, diagonal_form([3, 2, 1]), ALL_CONFIGURATIONS, 1000,
-         "sampled"),
-        ("G_c = g J^T (region of eq. 64)", workspace, jacobian_transpose_form(jac),
-         state_region(3, y=WORKSPACE_REGION), 1500, "vertex"),
-    ]
-    for label, plant, form, region, n, structure in cases:
-        seconds, design = timed(lambda: synthesize_gain(plant, form, region, n_samples=n,
-                                                        structure=structure), args.runs)
-        print(f"  synthesis {label:34s} {seconds:7.3f} s   g_min = {design.g_min:.6g} "
-              f"({design.n_points} points)")
-
-    rho = np.concatenate([np.linspace(0, 2, 25), np.geomspace(2.1, 200, 25)])
-    ref, G = joint_reference(), 7.963 * np.eye(3)
-    seconds, curve = timed(lambda: majorant_curve(joint, G, ref, 25.0, rho, tf=8.0,
-                                                  n_samples=256), args.runs)
-    bounds = tracking_bounds(curve)
-    verdict = "ok" if seconds < TARGET_CURVE_S else f"SLOWER than the {TARGET_CURVE_S:g} s target"
-    label = f"eq. 51 curve, {len(rho)} rho values"
-    print(f"  {label:44s} {seconds:7.3f} s   {verdict}")
-    print(f"    rho1 = {bounds.rho1:.4g}, rho2 = {bounds.rho2:.4g}, |e| <= {bounds.e_bound:.4g}, "
-          f"t5 = {bounds.t5:.3g} s")
+    paths = probed_scenarios()
+    if args.scenarios:
+        wanted = set(args.scenarios.split(","))
+        paths = [p for p in paths if p.stem in wanted]
+    print(f"cores {os.cpu_count()}, repeats {args.repeats}", flush=True)
+    with tempfile.TemporaryDirectory() as folder:  # a probe cache of this run only
+        probe_cache.cache_folder = lambda: Path(folder)
+        for path in paths:
+            bench_scenario(path, args.repeats, not args.skip_pointwise, Path(folder))
+    if args.reproduce:
+        bench_reproduce()
     return 0
 
 
