@@ -17,6 +17,9 @@ measured in this run; in-process design times, the plant FMU already built):
   --no-cache`` (every design probed, as with an empty probe cache; FMUs already built).
   Target: at most 60 s on 2 cores.
 
+Both probings run as ``fmi-pd`` runs them, with one BLAS thread per process (set here as
+``fmi_pd.cli`` sets it, before numpy loads).
+
 Run: ``python benchmarks/bench_design.py [--repeats R] [--scenarios a,b] [--skip-pointwise]
 [--reproduce]``.
 """
@@ -33,11 +36,14 @@ import tempfile
 import time
 from pathlib import Path
 
-from fmi_pd.scenario import probe_cache
-from fmi_pd.scenario.design_step import design_scenario
-from fmi_pd.scenario.factories import plant_fmu_path
-from fmi_pd.scenario.format import load_scenario
-from fmi_pd.scenario.reproduce import shipped_scenarios
+for _name in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # as fmi_pd.cli.main, before numpy
+    os.environ.setdefault(_name, "1")
+
+from fmi_pd.scenario import probe_cache  # noqa: E402
+from fmi_pd.scenario.design_step import design_scenario  # noqa: E402
+from fmi_pd.scenario.factories import plant_fmu_path  # noqa: E402
+from fmi_pd.scenario.format import load_scenario  # noqa: E402
+from fmi_pd.scenario.reproduce import shipped_scenarios  # noqa: E402
 
 HEADLINE = ("g_min", "margin", "rho1", "rho2", "a_breve", "e_bound", "de_bound", "t5", "t50")
 

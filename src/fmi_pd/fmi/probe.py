@@ -17,10 +17,11 @@ Example
 >>> from fmi_pd.fmi import initialize, load_binary, open_fmu
 >>> with load_binary(builtin_fmu("AGV")) as binary:
 ...     instance = open_fmu(binary, "ME", "probe")
-...     initialize(instance, 0.0, {"M": 1.0})
+...     _ = initialize(instance, 0.0, {"M": 1.0})
 ...     probe = PointProbe(instance, parameters=("M",), parameter_values=[1.0])
 ...     out = probe.evaluate(states=np.array([[0.0, 1.0], [0.0, 2.0]]),
 ...                          parameters=np.array([[1.0], [2.0]]), derivatives=True)
+...     instance.free()
 >>> out.derivatives[:, 0].tolist()   # x' = (dy, ...): the states' first derivative
 [1.0, 2.0]
 """
