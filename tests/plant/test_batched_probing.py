@@ -146,3 +146,20 @@ def test_design_numbers_unchanged(name):
     assert new.margin == pytest.approx(old.margin, rel=1e-9, abs=1e-9)
     for a, b in zip(new.regions, old.regions, strict=True):
         assert a["g_min"] == pytest.approx(b["g_min"], rel=1e-9)
+
+
+def test_a_point_asked_twice_in_a_call_is_probed_once():
+    """The design's finite differences repeat points (the Jacobian of g J^T depends on y
+    alone): each distinct point is probed once, every row gets its values."""
+    batched, _ = _plants("app3_a4")
+    fresh, _ = _plants("app3_a4")
+    try:
+        y_box = [(0.88, 1.16), (0.23, 0.46), (-1.36, -1.0)]
+        t, y, dy, p = _points(batched, 30, y_box, [(-1, 1)] * 3, seed=5)
+        twice = np.concatenate([np.arange(30), np.arange(0, 30, 3)])
+        J = batched.outputs_many(t[twice], y[twice], dy[twice], p[twice], J_NAMES)
+        assert batched.probed == 30
+        assert np.array_equal(J, fresh.outputs_many(t, y, dy, p, J_NAMES)[twice])
+    finally:
+        batched.close()
+        fresh.close()

@@ -660,13 +660,16 @@ class FMUPlant(Plant):
     # -- what the design asks ----------------------------------------------------------
     def _remembered(self, kind: str, keys: np.ndarray, width: int, compute) -> np.ndarray:
         """``compute(rows)`` (a ``(len(rows), width)`` array) at the points `keys`, except
-        the rows the memo holds."""
-        if self.memo is None:
+        the rows the memo holds; batched, once per distinct point (:func:`_once_per_point`;
+        the pointwise probing is kept as it was, point after point)."""
+        if self.probing != "batched":
             return compute(np.arange(len(keys)))
+        if self.memo is None:
+            return _once_per_point(keys, compute)
         known, values = self.memo.lookup(kind, keys, width)
         missing = np.flatnonzero(~known)
         if missing.size:
-            values[missing] = compute(missing)
+            values[missing] = _once_per_point(keys[missing], lambda rows: compute(missing[rows]))
             self.memo.store(kind, keys[missing], values[missing])
         return values
 
@@ -785,6 +788,25 @@ def _points(n: int, t, y, dy, d, p) -> tuple[np.ndarray, ...]:
         return a.reshape(n, a.size // n if n else 0)
 
     return (np.ascontiguousarray(t, dtype=float).reshape(n), *map(rows, (y, dy, d, p)))
+
+
+def _once_per_point(keys: np.ndarray, compute) -> np.ndarray:
+    """``compute(rows)`` at the rows of `keys`, each distinct row (bit for bit) computed once.
+
+    The design asks the same point several times in one call: a finite-difference gradient of
+    the majorant (eq. 51) steps in the direction, the time and the parameters, and the
+    Jacobian of a ``g J^T`` gain depends on ``y`` alone, which most of those steps leave
+    unchanged. A point's result depends on the point alone, so computing it once changes
+    nothing but the time.
+    """
+    keys = np.ascontiguousarray(keys, dtype=float)
+    if len(keys) < 2:
+        return compute(np.arange(len(keys)))
+    rows = keys.view(np.dtype((np.void, keys.itemsize * keys.shape[1]))).ravel()
+    _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+    if len(first) == len(keys):
+        return compute(np.arange(len(keys)))
+    return compute(first)[inverse.ravel()]
 
 
 def _times(A: np.ndarray, x: np.ndarray) -> np.ndarray:
