@@ -103,3 +103,25 @@ def test_design_with_a_majorant_is_that_of_pointwise_probing(probes):
     assert new.keys() == old.keys()
     for key in HEADLINE:
         assert new[key] == pytest.approx(old[key], rel=1e-9, abs=1e-12), key
+
+
+def test_check_and_reproduce_take_no_cache(monkeypatch, tmp_path):
+    """``check --no-cache`` and ``reproduce(cache=False)`` design in a child process: the entry
+    is probed and written anew (a new file: atomic writes replace it); without, it is read
+    and left alone. The cache lives in ``$FMI_PD_CACHE`` (children take the environment)."""
+    from fmi_pd.scenario.reproduce import reproduce
+
+    monkeypatch.setenv("FMI_PD_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "out"
+    assert main(["check", str(SCENARIO), "--workers", "1"]) == 0
+    (entry,) = (tmp_path / "cache" / "probes").glob("*.npz")
+    written = entry.stat().st_ino
+    assert main(["check", str(SCENARIO), "--workers", "1"]) == 0
+    assert entry.stat().st_ino == written
+    assert main(["check", str(SCENARIO), "--workers", "1", "--no-cache"]) == 0
+    assert entry.stat().st_ino != written
+    written = entry.stat().st_ino
+    reproduce(out, scenarios=[SCENARIO])
+    assert entry.stat().st_ino == written
+    reproduce(out, scenarios=[SCENARIO], cache=False)
+    assert entry.stat().st_ino != written
