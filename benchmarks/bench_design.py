@@ -15,7 +15,8 @@ measured in this run; in-process design times, the plant FMU already built):
   margin, rho1, rho2, bounds, settling times) to a relative 1e-7, else 0.
 * with ``--reproduce``: ``reproduce_seconds``, the wall time of ``fmi-pd reproduce
   --no-cache`` (every design probed, as with an empty probe cache; FMUs already built).
-  Target: at most 60 s on 2 cores.
+  Target: at most 60 s on 2 cores. ``reproduce_cached_seconds``: the same again, the probe
+  cache holding every design's probes.
 
 Both probings run as ``fmi-pd`` runs them, with one BLAS thread per process (set here as
 ``fmi_pd.cli`` sets it, before numpy loads).
@@ -95,14 +96,18 @@ def bench_scenario(path: Path, repeats: int, pointwise: bool, cache: Path) -> No
 
 
 def bench_reproduce() -> None:
-    with tempfile.TemporaryDirectory() as out:
-        start = time.perf_counter()
-        done = subprocess.run([sys.executable, "-m", "fmi_pd.cli", "reproduce", "--no-cache",
-                               "--out", out], capture_output=True, text=True)
-        seconds = time.perf_counter() - start
-    if done.returncode not in (0, 1):  # 1: a check failed, still a full run
-        print(done.stderr, file=sys.stderr)
-    print(f"reproduce_seconds {seconds:.1f}")
+    """``fmi-pd reproduce --no-cache`` (every design probed), then again with the probe cache
+    it filled."""
+    for name, options in (("reproduce_seconds", ["--no-cache"]),
+                          ("reproduce_cached_seconds", [])):
+        with tempfile.TemporaryDirectory() as out:
+            start = time.perf_counter()
+            done = subprocess.run([sys.executable, "-m", "fmi_pd.cli", "reproduce", *options,
+                                   "--out", out], capture_output=True, text=True)
+            seconds = time.perf_counter() - start
+        if done.returncode not in (0, 1):  # 1: a check failed, still a full run
+            print(done.stderr, file=sys.stderr)
+        print(f"{name} {seconds:.1f}", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
