@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fmi_pd.fmi import PointProbe, derivative_names, initialize, load_binary, open_fmu, probe_supports
+from fmi_pd.fmi import (PointProbe, derivative_names, initialize, load_binary, open_fmu,
+                        probe_supports)
 
 G0 = 5.0
 
