@@ -573,7 +573,9 @@ class FMUPlant(Plant):
         """The states whose outputs ``(y, dy)`` are `target`, and ``d(y, dy)/dx`` there.
 
         Newton for all the points together, each from the start states :attr:`_Batched.start`:
-        a point's states depend on the point alone, not on the order of the points.
+        a point's states depend on the point alone, not on the order of the points. The
+        first iteration is at the start states for every point, so it is evaluated once per
+        distinct ``(t, d, p)`` (the Jacobian of ``g J^T`` asks all its points at one).
         """
         n, m = len(t), self.m
         x = np.tile(b.start, (n, 1))
@@ -581,8 +583,17 @@ class FMUPlant(Plant):
         tolerance = 1e-12 * (1.0 + np.abs(target).max(axis=1))
         C = np.empty((n, 2 * m, self.nx))
         todo = np.arange(n)
-        for _ in range(_NEWTON_ITERATIONS):
-            z, C_todo = self._outputs_and_map(b, t[todo], x[todo], d[todo], p[todo])
+
+        def at_start(rows: np.ndarray) -> np.ndarray:
+            z, C_start = self._outputs_and_map(b, t[rows], x[rows], d[rows], p[rows])
+            return np.concatenate([z, C_start.reshape(len(rows), -1)], axis=1)
+
+        start = _once_per_point(np.concatenate([t[:, None], d, p], axis=1), at_start)
+        for iteration in range(_NEWTON_ITERATIONS):
+            if iteration == 0:
+                z, C_todo = start[:, : 2 * m], start[:, 2 * m:].reshape(n, 2 * m, self.nx)
+            else:
+                z, C_todo = self._outputs_and_map(b, t[todo], x[todo], d[todo], p[todo])
             residual = target[todo] - z
             done = np.abs(residual).max(axis=1) <= tolerance[todo]
             C[todo[done]] = C_todo[done]
