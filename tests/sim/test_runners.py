@@ -12,6 +12,7 @@ from fmi_pd.sim import FMUBlock, FunctionBlock, Loop, SimulationError
 
 
 @pytest.mark.parametrize("kind", ["CS", "ME"])
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # the blow-up itself
 def test_plant_failure_keeps_the_rows_computed_so_far(kind):
     """A huge gain makes the AGV blow up; the FMU's NaN/Inf error names the variable."""
     loop = Loop(step=0.01)
