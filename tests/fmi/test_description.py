@@ -17,6 +17,7 @@ from fmi_pd.fmi import (
     n_event_indicators,
     n_states,
     no_scalar,
+    parameter_values,
     read_description,
     state_names,
 )
@@ -100,3 +101,27 @@ def test_an_fmu_offering_only_scheduled_execution_is_read_but_not_run(cart_fmus,
         load_binary(fmu)
     with pytest.raises(InputError, match="has no Co-Simulation interface"):
         FMUBlock(fmu, "CS")
+
+
+def test_parameter_values_are_the_numeric_scalar_parameters_starts(cart, fmi_version):
+    """Read again from the XML itself: every scalar parameter of a numeric type with a start
+    (FMI 2.0: a ScalarVariable's Real/Integer child, FMI 3.0: a Float64/Int32/... element)."""
+    import zipfile
+
+    from lxml import etree
+
+    root = etree.fromstring(zipfile.ZipFile(cart).read("modelDescription.xml"))
+    expected = {}
+    for variable in root.iter("ScalarVariable", "Float64", "Float32", "Int32", "Int64"):
+        if variable.get("causality") != "parameter":
+            continue
+        typed = variable if variable.tag != "ScalarVariable" else \
+            next(child for child in variable if child.tag in ("Real", "Integer", "Boolean",
+                                                              "String", "Enumeration"))
+        if typed.tag in ("Boolean", "String") or typed.get("start") is None or \
+                len(variable.findall("Dimension")):
+            continue
+        expected[variable.get("name")] = float(typed.get("start"))
+    values = parameter_values(read_description(cart))
+    assert values == expected
+    assert {"m": 2.0, "c": 0.5, "stop_position": 1e6}.items() <= values.items()

@@ -43,7 +43,7 @@ from fmi_pd.fmi.archive import FMUArchive, inspect_fmu
 __all__ = ["read_description", "read_archive", "REAL_TYPES", "NUMERIC_TYPES", "Element",
            "is_real_scalar", "shape", "element_names", "elements", "find_element", "no_scalar",
            "state_names", "derivative_names", "n_states", "n_event_indicators", "aliases",
-           "distinct", "interfaces", "provides_directional_derivatives"]
+           "distinct", "interfaces", "provides_directional_derivatives", "parameter_values"]
 
 #: The variable types the master computes with: FMI 2.0 ``Real``, FMI 3.0 ``Float64``.
 REAL_TYPES = frozenset({"Real", "Float64"})
@@ -106,6 +106,15 @@ def read_description(fmu: str | Path) -> ModelDescription:
 def is_real_scalar(variable: Any) -> bool:
     """Whether `variable` is a scalar ``Real`` (FMI 2.0) or ``Float64`` (FMI 3.0)."""
     return variable.type in REAL_TYPES and not getattr(variable, "dimensions", None)
+
+
+def parameter_values(md: ModelDescription) -> dict[str, float]:
+    """The start values of the FMU's scalar numeric parameters, by name (Booleans, Strings
+    and arrays aside): a plant's parameter values where a scenario sets none."""
+    return {v.name: float(v.start) for v in md.modelVariables
+            if v.causality == "parameter" and v.start is not None
+            and v.type in NUMERIC_TYPES and v.type != "Boolean"
+            and not getattr(v, "dimensions", None)}
 
 
 @dataclass(frozen=True)

@@ -321,8 +321,7 @@ def with_hypotheses(scenario: Scenario, outcomes: Sequence[CheckOutcome],
         return tuple(outcomes)
     out = []
     for check, outcome in zip(scenario.checks, outcomes):
-        if not (isinstance(check.bound, str) and check.bound.startswith("theorem2.")) \
-                or outcome.note:
+        if not check.of_theorem2 or outcome.note:
             out.append(outcome)
             continue
         broken = result.first_broken(check.kind)

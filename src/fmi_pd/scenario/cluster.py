@@ -32,8 +32,9 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 
 from fmi_pd.children import Exit, Interrupted, kill_tree, run_in_children
 from fmi_pd.errors import InputError
+from fmi_pd.files import atomic_write
 from fmi_pd.fmi import extraction_root, set_extraction_root
-from fmi_pd.scenario.factories import plant_fmu_path, scenario_fmu
+from fmi_pd.scenario.factories import fmu_blocks, plant_fmu_path
 from fmi_pd.scenario.format import Scenario
 
 __all__ = ["LocalChildren", "DaskExecutor", "dask_executor", "scheduler_address"]
@@ -75,9 +76,8 @@ def scheduler_address(option: str | None) -> str | None:
 def _fmu_files(scenario: Scenario) -> dict[str, Path]:
     """Every FMU the scenario names, by the name it uses (a built-in plant or a path)."""
     files = {scenario.plant.fmu: plant_fmu_path(scenario)}
-    for name, table in scenario.blocks.items():
-        if table.get("type") == "FMU":
-            files[table["fmu"]] = scenario_fmu(scenario, table["fmu"], f"[blocks.{name}] fmu")
+    files.update({scenario.blocks[name]["fmu"]: path
+                  for name, path in fmu_blocks(scenario).items()})
     return files
 
 
@@ -101,9 +101,8 @@ def _on_worker(files: Mapping[str, bytes], scenario: Scenario, points: list, ter
     for name, data in files.items():
         path = folder / f"{hashlib.sha256(data).hexdigest()}.fmu"
         if not path.is_file():
-            partial = path.with_suffix(f".{os.getpid()}.part")
-            partial.write_bytes(data)
-            os.replace(partial, path)
+            with atomic_write(path, "wb") as stream:
+                stream.write(data)
         paths[name] = str(path)
     extractions = folder / "extracted"
     extractions.mkdir(exist_ok=True)

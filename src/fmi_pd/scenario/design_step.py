@@ -63,7 +63,7 @@ from fmi_pd.design.linear import (
     thresholds,
 )
 from fmi_pd.errors import InputError
-from fmi_pd.fmi import read_archive, read_description
+from fmi_pd.fmi import parameter_values, read_archive, read_description
 from fmi_pd.plant import FMUPlant, estimate_positivity, fmu_plant
 from fmi_pd.scenario.factories import build_loop, make_reference, plant_fmu_path, spec_gain
 from fmi_pd.scenario.format import DesignSpec, Scenario, load_scenario
@@ -487,8 +487,7 @@ def _stability(scenario: Scenario) -> tuple[list[dict[str, Any]], dict[str, Any]
     spec = scenario.stability
     where = f"{scenario.path} [stability]"
     md = read_description(plant_fmu_path(scenario))
-    values = {v.name: float(v.start) for v in md.modelVariables
-              if v.causality == "parameter" and v.start is not None}
+    values = parameter_values(md)
     values.update(scenario.plant.parameters)
     block = build_loop(scenario).blocks[spec.controller]
     kinds = {"A1": InverseDynamicsPID, "A2": FeedbackLinearizationLaw, "A3": PDLaw}

@@ -95,8 +95,8 @@ from fmi_pd.scenario.format import DesignSpec, ReferenceSpec, Scenario
 from fmi_pd.sim import FMUBlock, Loop
 from fmi_pd.tables import Table
 
-__all__ = ["build_loop", "scenario_fmu", "plant_fmu_path", "plant_fmus", "plant_system",
-           "plant_columns", "make_reference", "spec_gain", "MAX_BLOCK_SIZE"]
+__all__ = ["build_loop", "scenario_fmu", "fmu_blocks", "plant_fmu_path", "plant_fmus",
+           "plant_system", "plant_columns", "make_reference", "spec_gain", "MAX_BLOCK_SIZE"]
 
 
 
@@ -110,6 +110,19 @@ def scenario_fmu(scenario: Scenario, name: str, where: str) -> Path:
         raise InputError(f"{scenario.path} {where}: {name!r} is neither a built-in plant "
                          f"nor a file ({path} does not exist)")
     return path
+
+
+def fmu_blocks(scenario: Scenario) -> dict[str, Path]:
+    """The FMU of every ``[blocks.X] type = "FMU"``, by block name (see :func:`scenario_fmu`)."""
+    found = {}
+    for name, table in scenario.blocks.items():
+        if table.get("type") == "FMU":
+            fmu = table.get("fmu")
+            if not isinstance(fmu, str):
+                raise InputError(f"{scenario.path} [blocks.{name}] fmu: must name an FMU file "
+                                 f"or a built-in plant")
+            found[name] = scenario_fmu(scenario, fmu, f"[blocks.{name}] fmu")
+    return found
 
 
 def plant_fmu_path(scenario: Scenario) -> Path:

@@ -209,6 +209,11 @@ class Check:
     #: ``theorem2.*`` bounds; see :mod:`fmi_pd.scenario.hypotheses`)
     require_hypotheses: bool = False
 
+    @property
+    def of_theorem2(self) -> bool:
+        """Whether the bound is one of Theorem 2's (``theorem2.e``, ``theorem2.de``)."""
+        return isinstance(self.bound, str) and self.bound.startswith("theorem2.")
+
 
 @dataclass(frozen=True)
 class Scenario:

@@ -346,11 +346,10 @@ def plan_hypotheses(scenario: Any, assumptions: Assumptions, loop: Any,
             for k in range(m):
                 port = ports[i * m + k]
                 source = sources.get((name, port))
-                key = port
-                if source is None or key not in A.reference:
+                if source is None or port not in A.reference:
                     continue
-                lo, hi = A.reference[key]
-                bounds.append(_Bound("reference", key, lo, hi, column=column(*source),
+                lo, hi = A.reference[port]
+                bounds.append(_Bound("reference", port, lo, hi, column=column(*source),
                                      message=_REFERENCE))
         reference_block = sources.get((name, ports[0]), (None,))[0]
         block = loop.blocks.get(reference_block)

@@ -26,8 +26,14 @@ from scipy.stats import qmc
 from fmi_pd.children import Exit, Interrupted, run_in_children
 from fmi_pd.design import GainForm
 from fmi_pd.errors import InputError
-from fmi_pd.fmi import extraction_root, read_archive, set_extraction_root
-from fmi_pd.fmi import read_description
+from fmi_pd.fmi import (
+    INTERFACES,
+    extraction_root,
+    parameter_values,
+    read_archive,
+    read_description,
+    set_extraction_root,
+)
 from fmi_pd.scenario.checks import (
     CheckMonitor,
     CheckOutcome,
@@ -37,10 +43,10 @@ from fmi_pd.scenario.checks import (
 )
 from fmi_pd.scenario.factories import (
     build_loop,
+    fmu_blocks,
     plant_fmu_path,
     plant_fmus,
     plant_system,
-    scenario_fmu,
 )
 from fmi_pd.scenario.format import DEFAULT_TIMEOUT, Scenario, load_scenario
 from fmi_pd.scenario.hypotheses import (
@@ -93,17 +99,9 @@ class Terms:
         """The hypotheses on `loop`'s signals (None when no check uses Theorem 2's bounds
         or the design gave none)."""
         if self.assumptions is None or scenario.plant.ssp or not any(
-                isinstance(c.bound, str) and c.bound.startswith("theorem2.")
-                for c in scenario.checks):
+                c.of_theorem2 for c in scenario.checks):
             return None
-        md = read_description(plant_fmu_path(scenario))
-        values = {}
-        for v in md.modelVariables:  # fmpy keeps a start value as its text
-            if v.causality == "parameter" and v.start is not None:
-                try:
-                    values[v.name] = float(v.start)
-                except (TypeError, ValueError):  # a Boolean, String, an array
-                    pass
+        values = parameter_values(read_description(plant_fmu_path(scenario)))
         values.update(scenario.plant.parameters)
         values.update(scenario.plant_start)
         return plan_hypotheses(scenario, self.assumptions, loop, values)
@@ -208,9 +206,6 @@ def _non_finite_output(loop: Any, result: np.ndarray,
     return f"run stopped at t = {error.time:.17g}: {became} (then: {error})"
 
 
-_INTERFACES = {"CS": "CoSimulation", "ME": "ModelExchange"}
-
-
 def scenario_fmus(scenario: Scenario) -> list[Path]:
     """Every FMU the scenario names (the plant, or the components of its SSP, and the FMU
     blocks), each through the archive checks (:func:`~fmi_pd.fmi.read_archive`) and with a
@@ -219,21 +214,16 @@ def scenario_fmus(scenario: Scenario) -> list[Path]:
     paths = list(plant_fmus(scenario).values())
     kinds = [scenario.plant_kind] * len(paths)
     if scenario.plant.ssp:  # each component as the SSP says it is run
-        kinds = [{"CoSimulation": "CS", "ModelExchange": "ME"}.get(c.implementation,
-                                                                   scenario.plant_kind)
+        short = {interface: kind for kind, interface in INTERFACES.items()}
+        kinds = [short.get(c.implementation, scenario.plant_kind)
                  for c in plant_system(scenario).components]
-    for name, table in scenario.blocks.items():
-        if table.get("type") == "FMU":
-            fmu = table.get("fmu")
-            if not isinstance(fmu, str):
-                raise InputError(f"{scenario.path} [blocks.{name}] fmu: must name an FMU file "
-                                 f"or a built-in plant")
-            paths.append(scenario_fmu(scenario, fmu, f"[blocks.{name}] fmu"))
-            kinds.append(table.get("kind", "CS"))
+    for name, path in fmu_blocks(scenario).items():
+        paths.append(path)
+        kinds.append(scenario.blocks[name].get("kind", "CS"))
     for path, kind in zip(paths, kinds):
         archive = read_archive(path)
-        if isinstance(kind, str) and kind in _INTERFACES:  # other kinds: refused by the block
-            archive.require_binary(_INTERFACES[kind])
+        if isinstance(kind, str) and kind in INTERFACES:  # other kinds: refused by the block
+            archive.require_binary(INTERFACES[kind])
     return paths
 
 
