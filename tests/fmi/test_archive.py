@@ -273,3 +273,24 @@ def test_a_library_that_resolves_outside_is_not_loaded(fmus, fmi_version, outsid
     with pytest.raises(InputError, match="the CoSimulation library resolves outside the FMU's "
                                          "folder"):
         library_path(archive, "CoSimulation", folder)
+
+
+def test_the_extraction_root_a_process_made_is_removed_when_replaced_or_at_exit(tmp_path):
+    """In a process of its own: the root made on first use goes when another is set (a test,
+    a child given its parent's) and, otherwise, at exit; a root given to it stays."""
+    code = (
+        "import sys\n"
+        "from fmi_pd.fmi import extraction_root, set_extraction_root\n"
+        "made = extraction_root()\n"
+        "assert made.is_dir()\n"
+        "set_extraction_root(sys.argv[1])\n"
+        "print(made, made.exists())\n"
+        "set_extraction_root(None)\n"
+        "print(extraction_root())\n")
+    given = tmp_path / "given"
+    given.mkdir()
+    out = subprocess.run([sys.executable, "-c", code, str(given)], capture_output=True,
+                         text=True, check=True).stdout.split()
+    replaced, existed, at_exit = Path(out[0]), out[1], Path(out[2])
+    assert existed == "False" and not replaced.exists()
+    assert not at_exit.exists() and given.is_dir()

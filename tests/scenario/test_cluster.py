@@ -49,7 +49,9 @@ def cluster(tmp_path):
     if not DASK.exists():
         pytest.skip("the dask command is not installed")
     file = tmp_path / "scheduler.json"
-    common = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
+    # every scratch folder of theirs (the scheduler's too) inside tmp_path, removed with it
+    env = {**os.environ, "DASK_TEMPORARY_DIRECTORY": str(tmp_path)}
+    common = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path, env=env)
     processes = [subprocess.Popen([str(DASK), "scheduler", "--host", "127.0.0.1", "--port", "0",
                                    "--dashboard-address", "127.0.0.1:0", "--scheduler-file",
                                    str(file)], **common)]

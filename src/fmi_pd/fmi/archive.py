@@ -227,8 +227,10 @@ def extraction_root() -> Path:
 
 
 def set_extraction_root(folder: str | Path | None) -> None:
-    """Use `folder` (made and removed by another process) for extractions; None: forget it."""
+    """Use `folder` (made and removed by another process) for extractions; None: forget it.
+    A root this process made is removed now, as it would be at exit."""
     global _root, _own_root
+    _remove_root()
     _root, _own_root = (Path(folder) if folder is not None else None), False
 
 
