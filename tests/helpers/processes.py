@@ -14,17 +14,25 @@ from typing import Iterator
 __all__ = ["fmi_pd", "session_processes", "no_process_left", "run_processes", "peak_rss"]
 
 
+def _default_sigint() -> None:
+    """SIGINT as a terminal gives it, whatever this process inherited: a test runner started
+    in the background by a shell without job control ignores SIGINT, and an ignored signal
+    stays ignored across exec (Python then installs no handler for it)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @contextlib.contextmanager
 def fmi_pd(args: list[str], folder: Path) -> Iterator[subprocess.Popen]:
     """``fmi-pd ARGS`` started in `folder`, in a new session (its id is the process's pid),
-    with an empty TMPDIR of its own, ``folder / "tmp"``, so that its temporary folders show.
+    with an empty TMPDIR of its own, ``folder / "tmp"``, so that its temporary folders show,
+    and SIGINT's default disposition (:func:`_default_sigint`).
     On leaving, whatever the test's outcome, every process left in the session is killed:
     a failing test leaves nothing running."""
     (folder / "tmp").mkdir(exist_ok=True)
     env = {**os.environ, "TMPDIR": str(folder / "tmp")}
     process = subprocess.Popen([sys.executable, "-m", "fmi_pd.cli", *args], cwd=folder,
                                env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                               text=True, start_new_session=True)
+                               text=True, start_new_session=True, preexec_fn=_default_sigint)
     try:
         yield process
     finally:
