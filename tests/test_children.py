@@ -53,3 +53,19 @@ def test_done_is_told_of_every_job_as_it_ends(workers):
     run_in_children(child_jobs.double, [(i,) for i in range(4)], workers=workers,
                     done=lambda index, ended: seen.append((index, ended.value)))
     assert sorted(seen) == [(i, 2 * i) for i in range(4)]
+
+
+def test_a_stop_event_set_by_another_thread_ends_every_child():
+    """A caller running jobs in worker threads (``reproduce``) stops them with an event: only
+    the main thread receives SIGINT."""
+    import threading
+
+    from fmi_pd.children import Interrupted
+
+    stop = threading.Event()
+    threading.Timer(0.5, stop.set).start()
+    start = time.monotonic()
+    with pytest.raises(Interrupted) as raised:
+        run_in_children(child_jobs.sleep, [(60.0,), (60.0,), (0.01,)], workers=2, stop=stop)
+    assert time.monotonic() - start < 10.0
+    assert [e.kind for e in raised.value.exits][:2] == ["interrupted", "interrupted"]

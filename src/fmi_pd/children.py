@@ -25,13 +25,23 @@ from typing import Any, Callable, Sequence
 
 from fmi_pd.errors import FmiPdError
 
-__all__ = ["Exit", "Interrupted", "run_in_children", "signal_name", "terminate_on_sigterm",
-           "kill_tree"]
+__all__ = ["Exit", "Interrupted", "run_in_children", "prepare", "signal_name",
+           "terminate_on_sigterm", "kill_tree"]
 
 #: Modules the fork server imports once, so that children start with them loaded.
 PRELOAD = ["fmi_pd.scenario.runs"]
 
 _context: Any = None
+
+#: Seconds between two looks at a `stop` event of :func:`run_in_children`.
+_STOP_POLL = 0.1
+
+
+def prepare() -> None:
+    """Start the fork server now (once), e.g. before threads call :func:`run_in_children`."""
+    if _fork_context().get_start_method() == "forkserver":
+        from multiprocessing import forkserver
+        forkserver.ensure_running()
 
 
 def _fork_context() -> Any:
@@ -188,7 +198,8 @@ def _end(process: Any) -> None:
 
 def run_in_children(function: Callable, jobs: Sequence[tuple], *, workers: int = 1,
                     timeout: float | None = None,
-                    done: Callable[[int, Exit], None] | None = None) -> list[Exit]:
+                    done: Callable[[int, Exit], None] | None = None,
+                    stop: threading.Event | None = None) -> list[Exit]:
     """Run ``function(*args)`` for every `args` in `jobs`, each in a child process of its
     own, at most `workers` at a time.
 
@@ -204,6 +215,9 @@ def run_in_children(function: Callable, jobs: Sequence[tuple], *, workers: int =
         Wall-clock limit of each job in seconds; an expired child is killed.
     done : callable, optional
         ``done(index, exit)`` as each job ends (in the order they end).
+    stop : threading.Event, optional
+        Set by another thread to stop as SIGINT does (a caller that runs this in worker
+        threads: only the main thread receives the signal).
 
     Returns
     -------
@@ -213,8 +227,8 @@ def run_in_children(function: Callable, jobs: Sequence[tuple], *, workers: int =
     Raises
     ------
     Interrupted
-        On SIGINT (or SIGTERM with :func:`terminate_on_sigterm`): every child has been
-        killed and waited for; the exception holds the exits.
+        On SIGINT (or SIGTERM with :func:`terminate_on_sigterm`), or when `stop` is set:
+        every child has been killed and waited for; the exception holds the exits.
     """
     context = _fork_context()
     exits: list[Exit | None] = [None] * len(jobs)
@@ -233,6 +247,8 @@ def run_in_children(function: Callable, jobs: Sequence[tuple], *, workers: int =
 
     try:
         while pending or running:
+            if stop is not None and stop.is_set():
+                raise KeyboardInterrupt
             while pending and len(running) < max(1, workers):
                 index = pending.pop()
                 receive, send = context.Pipe(duplex=False)
@@ -247,6 +263,8 @@ def run_in_children(function: Callable, jobs: Sequence[tuple], *, workers: int =
             if timeout is not None:  # at most a day per wait: the OS's limit is below a float's
                 limit = min(86400.0, max(0.0, min(j.start + timeout for j in running.values())
                                          - time.monotonic()))
+            if stop is not None:  # look at it a few times a second
+                limit = _STOP_POLL if limit is None else min(limit, _STOP_POLL)
             for item in wait([*running, *listening], timeout=limit):
                 if item in listening:  # a result, or the end of the pipe
                     if listening[item] not in running:  # its process ended just before

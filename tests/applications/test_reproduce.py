@@ -74,3 +74,15 @@ def test_a_disagreement_fails_the_reproduction(tmp_path, capsys, monkeypatch):
     assert "stated agreements with the paper that do not hold: exA1_wrong threshold:K*" in out
     row = _rows((tmp_path / "out" / "REPORT.md").read_text(), "exA1_wrong")[0]
     assert "| 1.2 | 1 | DISAGREES: off by 0.167" in row
+
+
+def test_scenarios_run_side_by_side_give_the_report_of_one_at_a_time(tmp_path):
+    """Two workers (the default on 2 cores) and one: the same outcomes, in the same order."""
+    names = ["exA1_k05", "exA2", "app2_kinematic_inversion"]
+    reports = {}
+    for workers in (1, 2):
+        report, outcomes = reproduce(tmp_path / str(workers), [SCENARIOS[n] for n in names],
+                                     workers=workers)
+        assert [o.scenario.name for o in outcomes] == names
+        reports[workers] = [(c.name, c.describe()) for o in outcomes for c in o.run.checks]
+    assert reports[1] == reports[2] and reports[1]

@@ -262,3 +262,22 @@ def test_a_signal_stops_check_within_2_s_with_no_orphan_and_incomplete_outputs(
                 assert error.get("message") == "interrupted before its batch finished"
             else:
                 assert len(case) == 0
+
+
+def test_sigint_stops_reproduce_and_every_scenario_in_progress(tmp_path):
+    """``reproduce`` designs and runs two scenarios at a time (a worker thread each): SIGINT,
+    which only the main thread receives, still ends both scenarios' processes."""
+    with fmi_pd(["reproduce", "--out", "out"], tmp_path) as run:
+        deadline = time.monotonic() + 120
+        while len(run_processes(run.pid)) < 2 and time.monotonic() < deadline \
+                and run.poll() is None:
+            time.sleep(0.05)
+        assert len(run_processes(run.pid)) >= 2, "two scenarios did not run side by side"
+        start = time.monotonic()
+        os.kill(run.pid, signal.SIGINT)
+        out, err = run.communicate(timeout=20)
+        assert time.monotonic() - start < 5.0
+        assert run.returncode == 130, err
+        assert "Traceback" not in err and "interrupted" in err, err
+        assert no_process_left(run.pid, 2.0) == []
+        assert list((tmp_path / "tmp").iterdir()) == []

@@ -12,6 +12,7 @@ every check that needs a Theorem 2 bound fails, saying why (the design's message
 from __future__ import annotations
 
 import os
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -88,13 +89,15 @@ def _design_in_child(scenario: Scenario, extractions: str, cache: bool) -> Desig
 
 
 def design_if_needed(scenario: Scenario, timeout: float | None = None,
-                     cache: bool = True) -> DesignReport | None:
+                     cache: bool = True,
+                     stop: threading.Event | None = None) -> DesignReport | None:
     """The scenario's design when it has a ``[design]`` (or a ``[stability]``) table, else
     None.
 
     The design probes the plant FMU, so it runs in a child process too (a crash or a hang
     there is an error naming the design, not the end of the command). `cache`: use the probe
-    cache (:mod:`fmi_pd.scenario.probe_cache`; False: probe everything again).
+    cache (:mod:`fmi_pd.scenario.probe_cache`; False: probe everything again); `stop`: as
+    for :func:`~fmi_pd.children.run_in_children`.
     """
     if scenario.design is None and scenario.stability is None:
         return None
@@ -102,7 +105,8 @@ def design_if_needed(scenario: Scenario, timeout: float | None = None,
     try:
         (ended,) = run_in_children(_design_in_child,
                                    [(scenario, str(extraction_root()), cache)],
-                                   timeout=scenario.timeout if timeout is None else timeout)
+                                   timeout=scenario.timeout if timeout is None else timeout,
+                                   stop=stop)
     except Interrupted:
         raise RunsInterrupted([]) from None
     if not ended.ok:
@@ -116,14 +120,15 @@ def _unbounded(design: DesignReport | None) -> str:
 
 
 def simulate_scenario(scenario: Scenario, design: DesignReport | None = None,
-                      timeout: float | None = None, cache: bool = True) -> ScenarioOutcome:
-    """Design (if needed, unless `design` is given; `cache` as for :func:`design_if_needed`),
-    run at the scenario's parameters (in a child process), check."""
+                      timeout: float | None = None, cache: bool = True,
+                      stop: threading.Event | None = None) -> ScenarioOutcome:
+    """Design (if needed, unless `design` is given; `cache` and `stop` as for
+    :func:`design_if_needed`), run at the scenario's parameters (in a child process), check."""
     if design is None:
-        design = design_if_needed(scenario, timeout, cache)
+        design = design_if_needed(scenario, timeout, cache, stop)
     (run,) = run_points(scenario, [{}], design.bounds if design else {}, timeout=timeout,
                         unbounded=_unbounded(design), gain=design.gain if design else None,
-                        assumptions=design.assumptions if design else None)
+                        assumptions=design.assumptions if design else None, stop=stop)
     return ScenarioOutcome(scenario, design, run)
 
 

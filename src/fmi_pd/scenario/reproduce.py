@@ -16,15 +16,21 @@ outside its tolerance (or band) is reported as a disagreement, which fails the r
 from __future__ import annotations
 
 import math
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Callable
 
+from fmi_pd.children import prepare
 from fmi_pd.files import atomic_write
+from fmi_pd.fmi import extraction_root
 from fmi_pd.scenario.checks import signal_norm
 from fmi_pd.scenario.format import PaperValue, load_scenario
 from fmi_pd.scenario.pipeline import ScenarioOutcome, simulate_scenario, write_outputs
+from fmi_pd.scenario.runs import scenario_fmus
 
 __all__ = ["Comparison", "shipped_scenarios", "paper_comparisons", "reproduce", "write_report"]
 
@@ -174,18 +180,38 @@ def write_report(outcomes: list[ScenarioOutcome], path: Path) -> Path:
 
 def reproduce(out_dir: str | Path = "results/reproduce", scenarios: list[Path] | None = None,
               progress: Callable[[int, int], None] | None = None,
-              cache: bool = True) -> tuple[Path, list[ScenarioOutcome]]:
-    """Run (and design) every scenario, write figures and REPORT.md into `out_dir` (`cache`:
-    use the probe cache, :mod:`fmi_pd.scenario.probe_cache`)."""
+              cache: bool = True, workers: int | None = None) -> tuple[Path, list[ScenarioOutcome]]:
+    """Run (and design) every scenario, write figures and REPORT.md into `out_dir`.
+
+    The scenarios are independent: `workers` of them (default: one per core) are designed and
+    run at a time, each in child processes of its own as a single ``simulate`` runs it; this
+    process draws the figures in the scenarios' order as they finish. `cache`: use the probe
+    cache (:mod:`fmi_pd.scenario.probe_cache`). SIGINT stops every scenario in progress.
+    """
     out = Path(out_dir)
     figures_dir = out / "figures"
     figures_dir.mkdir(parents=True, exist_ok=True)
-    paths = scenarios or shipped_scenarios()
+    loaded = [load_scenario(path) for path in (scenarios or shipped_scenarios())]
+    for scenario in loaded:  # every FMU built and checked once, before the workers share them
+        scenario_fmus(scenario)
+    extraction_root()
+    prepare()
+    workers = max(1, min(len(loaded), workers or os.cpu_count() or 1))
+    stop = threading.Event()
     outcomes = []
-    for i, path in enumerate(paths):
-        outcome = simulate_scenario(load_scenario(path), cache=cache)
-        write_outputs(outcome, figures_dir, csv=False)
-        outcomes.append(outcome)
-        if progress:
-            progress(i + 1, len(paths))
+    with ThreadPoolExecutor(workers, thread_name_prefix="fmi-pd reproduce") as pool:
+        futures = [pool.submit(simulate_scenario, scenario, cache=cache, stop=stop)
+                   for scenario in loaded]
+        try:
+            for future in futures:
+                outcome = future.result()
+                write_outputs(outcome, figures_dir, csv=False)
+                outcomes.append(outcome)
+                if progress:
+                    progress(len(outcomes), len(loaded))
+        except BaseException:  # an error or SIGINT: end the other scenarios' children too
+            stop.set()
+            for future in futures:
+                future.cancel()
+            raise
     return write_report(outcomes, out / "REPORT.md"), outcomes

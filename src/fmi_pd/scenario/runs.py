@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+import threading
 import warnings
 from dataclasses import dataclass, field, replace
 from itertools import product
@@ -276,7 +277,8 @@ def run_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
                progress: Callable[[int, int], None] | None = None,
                unbounded: str = "the scenario was not designed",
                gain: GainForm | None = None,
-               assumptions: Assumptions | None = None) -> list[RunResult]:
+               assumptions: Assumptions | None = None,
+               stop: threading.Event | None = None) -> list[RunResult]:
     """Run the scenario at each of `points` (parameter overrides), each in a child process.
 
     A point whose FMU crashes, calls ``_exit``, hangs past `timeout` or raises gets its own
@@ -286,7 +288,8 @@ def run_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
     Raises
     ------
     RunsInterrupted
-        On SIGINT or SIGTERM (every child ended), with every point's result so far.
+        On SIGINT or SIGTERM, or when `stop` is set (every child ended), with every point's
+        result so far.
     """
     check_runnable(scenario, gain)  # bad input is refused here (exit 2), before any child
     terms = Terms(dict(bounds or {}), unbounded, gain, assumptions)
@@ -305,7 +308,7 @@ def run_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
 
         try:
             exits = run_in_children(_in_child, jobs, workers=workers, timeout=timeout,
-                                    done=done)
+                                    done=done, stop=stop)
         except Interrupted as stop:
             raise RunsInterrupted([_from_exit(scenario, p, terms, f, e)
                                    for p, f, e in zip(points, files, stop.exits)]) from None
