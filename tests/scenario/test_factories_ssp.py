@@ -217,3 +217,42 @@ def test_an_ssp_archive_is_extracted_once_per_content(tmp_path, scenarios):
     with zipfile.ZipFile(tmp_path / "edrive.ssp", "a") as archive:
         archive.writestr("extra/notes.txt", "changed")
     assert build_loop(scenarios["ssp"]).blocks["edrive"].fmu != first
+
+
+@pytest.mark.parametrize("name", ["ssp", "folder"])
+def test_a_system_of_fmus_is_checked_on_dask_as_in_this_process(tmp_path, scenarios, name):
+    """The workers share no filesystem: the SSP travels as one archive (a folder packed into
+    one), and the verdicts at every point of the box are those of this process."""
+    import dataclasses
+
+    from fmi_pd.scenario.cluster import dask_executor
+    from fmi_pd.scenario.runs import box_points, check_points
+
+    scenario = dataclasses.replace(scenarios[name].with_parameters({}), stop_time=0.3)
+    scenario = dataclasses.replace(scenario, plant=dataclasses.replace(
+        scenario.plant, uncertain={"edrive.inertia.J": (0.5 * EDRIVE_J, 2.0 * EDRIVE_J)}))
+    points = box_points(scenario, samples=2, seed=3, sampler="sobol")
+    here = check_points(scenario, points, {}, batch_size=4, workers=1)
+    with dask_executor(None, 2) as executor:
+        remote = check_points(scenario, points, {}, batch_size=1, executor=executor)
+    assert len(points) == 4
+    assert [(r.parameters, r.error, [(c.value, c.passed) for c in r.checks]) for r in here] == \
+        [(r.parameters, r.error, [(c.value, c.passed) for c in r.checks]) for r in remote]
+    assert all(r.error is None for r in here)
+    assert {r.parameters["edrive.inertia.J"] for r in here} > {0.5 * EDRIVE_J, 2.0 * EDRIVE_J}
+
+
+def test_a_folder_whose_sources_leave_it_cannot_travel_to_dask_and_says_so(tmp_path, scenarios):
+    import shutil
+
+    from fmi_pd.scenario.cluster import _contents
+
+    folder = tmp_path / "edrive_folder"
+    shutil.move(folder / "resources" / "stimuli_model.fmu", tmp_path / "stimuli_model.fmu")
+    _ssd_with(folder, 'source="resources/stimuli_model.fmu"', 'source="../stimuli_model.fmu"')
+    check_runnable(scenarios["folder"])  # a folder may name files beside it, here
+    with pytest.raises(InputError, match=r"edrive_folder: cannot be sent to the Dask workers as "
+                                         r"one archive \(.*leaves the archive\); give the plant "
+                                         r"as an \.ssp archive") as info:
+        _contents(".ssp", folder)
+    assert "\n" not in str(info.value)

@@ -8,8 +8,9 @@ executor, which calls ``done(k, exit)`` as batch ``k`` ends (an
 * :class:`DaskExecutor`: each batch a task on a ``dask.distributed`` cluster, a
   ``LocalCluster`` of worker processes on this machine (:func:`dask_executor`) or an existing
   cluster (``--scheduler tcp://HOST:PORT`` or ``DASK_SCHEDULER_ADDRESS``). Workers share no
-  filesystem: the FMU files travel as bytes (sent once to every worker) and are written and
-  extracted once per worker, named by their content hash. On the worker, each batch still
+  filesystem: the FMU files (and a ``[plant] ssp``, as one ``.ssp`` archive: a folder is
+  packed) travel as bytes (sent once to every worker) and are written and extracted once per
+  worker, named by their content hash. On the worker, each batch still
   runs in a child process, so an FMU that crashes ends that batch, not the worker.
 
 The points, their results and verdicts do not depend on where they run: the same seed gives
@@ -20,12 +21,14 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import io
 import logging
 import multiprocessing
 import os
 import signal
 import tempfile
 import threading
+import zipfile
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
@@ -34,6 +37,7 @@ from fmi_pd.children import Exit, Interrupted, kill_tree, run_in_children
 from fmi_pd.errors import InputError
 from fmi_pd.files import atomic_write
 from fmi_pd.fmi import extraction_root, set_extraction_root
+from fmi_pd.export.ssp import read_ssp
 from fmi_pd.scenario.factories import fmu_blocks, plant_fmu_path
 from fmi_pd.scenario.format import Scenario
 
@@ -73,33 +77,79 @@ def scheduler_address(option: str | None) -> str | None:
     return address
 
 
-def _fmu_files(scenario: Scenario) -> dict[str, Path]:
-    """Every FMU the scenario names, by the name it uses (a built-in plant or a path)."""
-    files = {scenario.plant.fmu: plant_fmu_path(scenario)}
-    files.update({scenario.blocks[name]["fmu"]: path
-                  for name, path in fmu_blocks(scenario).items()})
+def _plant_file(scenario: Scenario) -> tuple[str, Path]:
+    """The plant's name in the scenario and the file it names: its FMU, or its SSP (an
+    archive, a folder or an ``.ssd`` file)."""
+    if scenario.plant.ssp:
+        return scenario.plant.ssp, scenario.resolve(scenario.plant.ssp)
+    return scenario.plant.fmu, plant_fmu_path(scenario)
+
+
+def _packed_ssp(path: Path) -> bytes:
+    """An SSP folder (or the folder of an ``.ssd`` file) as the bytes of an ``.ssp``
+    archive: every file under the folder, the ``.ssd`` as ``SystemStructure.ssd``.
+
+    A worker shares no filesystem with us, so the system travels as one archive; a source
+    that leaves the folder cannot travel with it and is refused here, naming the SSP (the
+    archive's own reader would refuse it on every worker)."""
+    folder, ssd = (path, path / "SystemStructure.ssd") if path.is_dir() else (path.parent, path)
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.write(ssd, "SystemStructure.ssd")
+        for file in sorted(folder.rglob("*")):
+            if file.is_file() and file.suffix != ".ssd":
+                archive.write(file, file.relative_to(folder).as_posix())
+    data = buffer.getvalue()
+    with tempfile.TemporaryDirectory(prefix="fmi-pd-ssp-") as scratch:
+        packed = Path(scratch) / "system.ssp"
+        packed.write_bytes(data)
+        try:
+            read_ssp(packed)
+        except InputError as exc:
+            raise InputError(f"{path}: cannot be sent to the Dask workers as one archive "
+                             f"({str(exc).split(': ', 1)[-1]}); give the plant as an .ssp "
+                             f"archive") from None
+    return data
+
+
+def _shipped(scenario: Scenario) -> dict[str, tuple[str, Path]]:
+    """Every file a worker needs, by the name the scenario uses for it: ``(suffix, file)``
+    of the plant (FMU or SSP) and of each FMU block."""
+    name, path = _plant_file(scenario)
+    files = {name: (".ssp" if scenario.plant.ssp else ".fmu", path)}
+    files.update({scenario.blocks[block]["fmu"]: (".fmu", path)
+                  for block, path in fmu_blocks(scenario).items()})
     return files
 
 
+def _contents(suffix: str, path: Path) -> bytes:
+    """The bytes sent for a file of :func:`_shipped` (an SSP folder or ``.ssd`` packed)."""
+    if suffix == ".ssp" and (path.is_dir() or not zipfile.is_zipfile(path)):
+        return _packed_ssp(path)
+    return path.read_bytes()
+
+
 def _pointed(scenario: Scenario, paths: Mapping[str, str]) -> Scenario:
-    """`scenario` with every FMU it names replaced by the file `paths` gives for it."""
+    """`scenario` with every FMU (and the SSP) it names replaced by the file `paths` gives
+    for it."""
     blocks = {name: ({**table, "fmu": paths[table["fmu"]]} if table.get("type") == "FMU"
                      else table) for name, table in scenario.blocks.items()}
-    return replace(scenario, plant=replace(scenario.plant, fmu=paths[scenario.plant.fmu]),
-                   blocks=blocks)
+    plant = replace(scenario.plant, ssp=paths[scenario.plant.ssp]) if scenario.plant.ssp \
+        else replace(scenario.plant, fmu=paths[scenario.plant.fmu])
+    return replace(scenario, plant=plant, blocks=blocks)
 
 
-def _on_worker(files: Mapping[str, bytes], scenario: Scenario, points: list, terms: Any,
-               timeout: float) -> Exit:
-    """A Dask task: write the FMUs into the worker's folder (once per content), then run
-    the batch in a child process of the worker."""
+def _on_worker(files: Mapping[str, tuple[str, bytes]], scenario: Scenario, points: list,
+               terms: Any, timeout: float) -> Exit:
+    """A Dask task: write the FMUs (and the SSP) into the worker's folder (once per
+    content), then run the batch in a child process of the worker."""
     from distributed import get_worker
 
     folder = Path(get_worker().local_directory) / "fmi-pd"
     folder.mkdir(parents=True, exist_ok=True)
     paths = {}
-    for name, data in files.items():
-        path = folder / f"{hashlib.sha256(data).hexdigest()}.fmu"
+    for name, (suffix, data) in files.items():
+        path = folder / f"{hashlib.sha256(data).hexdigest()}{suffix}"
         if not path.is_file():
             with atomic_write(path, "wb") as stream:
                 stream.write(data)
@@ -129,10 +179,12 @@ class DaskExecutor:
         self._files: dict[tuple, Any] = {}
 
     def _scattered(self, scenario: Scenario) -> Any:
-        files = _fmu_files(scenario)
-        key = tuple(sorted((k, str(v), v.stat().st_mtime_ns) for k, v in files.items()))
+        files = _shipped(scenario)
+        key = tuple(sorted((k, str(path), path.stat().st_mtime_ns)
+                           for k, (_, path) in files.items()))
         if key not in self._files:
-            data = {name: path.read_bytes() for name, path in files.items()}
+            data = {name: (suffix, _contents(suffix, path))
+                    for name, (suffix, path) in files.items()}
             self._files[key] = self.client.scatter(data, broadcast=True)
         return self._files[key]
 
