@@ -14,9 +14,11 @@ measured in this run; in-process design times, the plant FMU already built):
 * ``design_<scenario>_same``: 1 when the two probings give the same headline numbers (g_min,
   margin, rho1, rho2, bounds, settling times) to a relative 1e-7, else 0.
 * with ``--reproduce``: ``reproduce_seconds``, the wall time of ``fmi-pd reproduce
-  --no-cache`` (every design probed, as with an empty probe cache; FMUs already built).
-  Target: at most 60 s on 2 cores. ``reproduce_cached_seconds``: the same again, the probe
-  cache holding every design's probes.
+  --no-cache`` (every design probed, as with an empty probe cache; FMUs already built; one
+  scenario per core at a time). Target: at most 60 s on 2 cores.
+  ``reproduce_one_worker_seconds``: the same one scenario at a time (``--workers 1``), and
+  ``reproduce_speedup`` the ratio of the two. ``reproduce_cached_seconds``: the default
+  again, the probe cache holding every design's probes.
 
 Both probings run as ``fmi-pd`` runs them, with one BLAS thread per process (set here as
 ``fmi_pd.cli`` sets it, before numpy loads).
@@ -98,16 +100,21 @@ def bench_scenario(path: Path, repeats: int, pointwise: bool, cache: Path) -> No
 def bench_reproduce() -> None:
     """``fmi-pd reproduce --no-cache`` (every design probed), then again with the probe cache
     it filled."""
+    seconds = {}
     for name, options in (("reproduce_seconds", ["--no-cache"]),
+                          ("reproduce_one_worker_seconds", ["--no-cache", "--workers", "1"]),
                           ("reproduce_cached_seconds", [])):
         with tempfile.TemporaryDirectory() as out:
             start = time.perf_counter()
             done = subprocess.run([sys.executable, "-m", "fmi_pd.cli", "reproduce", *options,
                                    "--out", out], capture_output=True, text=True)
-            seconds = time.perf_counter() - start
+            seconds[name] = time.perf_counter() - start
         if done.returncode not in (0, 1):  # 1: a check failed, still a full run
             print(done.stderr, file=sys.stderr)
-        print(f"{name} {seconds:.1f}", flush=True)
+        print(f"{name} {seconds[name]:.1f}", flush=True)
+        if name == "reproduce_one_worker_seconds":
+            print(f"reproduce_speedup "
+                  f"{seconds[name] / seconds['reproduce_seconds']:.2f}", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -189,8 +189,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from fmi_pd.progress import Progress
     from fmi_pd.scenario.reproduce import paper_comparisons, reproduce
 
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers: must be >= 1, got {args.workers}")
     progress = Progress("scenarios")
-    report, outcomes = reproduce(args.out, progress=progress.update, cache=not args.no_cache)
+    report, outcomes = reproduce(args.out, progress=progress.update, cache=not args.no_cache,
+                                 workers=args.workers)
     progress.close()
     failed = [o.scenario.name for o in outcomes if not o.run.passed]
     disagree = [f"{c.scenario} {c.key}" for c in paper_comparisons(outcomes) if not c.holds]
@@ -292,6 +295,8 @@ def _parser() -> argparse.ArgumentParser:
 
     reproduce = commands.add_parser("reproduce", help="run every shipped scenario, write REPORT.md")
     reproduce.add_argument("--out", default="results/reproduce", help="output folder")
+    reproduce.add_argument("--workers", type=int, default=None,
+                           help="scenarios designed and run at a time (default: one per core)")
     _no_cache(reproduce)
     reproduce.set_defaults(run=_cmd_reproduce)
 

@@ -282,6 +282,12 @@ def test_every_type_error_exits_2_with_one_line_naming_file_table_and_key(tmp_pa
     assert re.search(where, err), err
 
 
+def test_reproduce_refuses_fewer_than_one_worker_before_any_run(tmp_path, capsys):
+    assert main(["reproduce", "--workers", "0", "--out", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err == "fmi-pd: error: --workers: must be >= 1, got 0\n"
+    assert not (tmp_path / "out").exists()
+
+
 # ------------------------------------------------------------------------ output files --
 
 def test_two_runs_into_one_folder_leave_one_complete_csv(tmp_path):
