@@ -212,7 +212,9 @@ class PDLaw(Block):
     def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
         if self.scalar:  # one channel, the common case of the appendix
             e, de = u[0] - u[2], u[1] - u[3]
-            v = self._g * (self._k2 * e + self._k1 * de)
+            v = self._k2 * e + self._k1 * de
+            if self._g != 1.0:  # G = 1: 1 * v is v exactly
+                v = self._g * v
             return (v + u[4] if self.compensation else v, e, de)
         w, m = np.asarray(u, dtype=float), self.m
         one = w.ndim == 1  # a single point given as floats (a direct call)

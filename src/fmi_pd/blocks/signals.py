@@ -69,10 +69,18 @@ class Sum(Block):
         self.weights, self.m = [float(w) for w in terms.values()], int(m)
         names = [n for base in terms for n in vector_names(base, m)]
         super().__init__(names, vector_names(output, m))
+        # Per output i, its terms (input index k m + i, weight); a weight 1 needs no product.
+        self._terms = [[(k * self.m + i, None if w == 1.0 else w)
+                        for k, w in enumerate(self.weights)] for i in range(self.m)]
 
     def outputs(self, t: float, x: Signals, u: Signals) -> Signals:
-        m = self.m
-        return [sum(w * u[k * m + i] for k, w in enumerate(self.weights)) for i in range(m)]
+        y = []
+        for terms in self._terms:
+            total = 0.0  # 0 + w_0 u_0 + w_1 u_1 + ..., in that order
+            for j, w in terms:
+                total = total + (u[j] if w is None else w * u[j])
+            y.append(total)
+        return y
 
 
 class ZeroOrderHold(Block):

@@ -194,10 +194,16 @@ class InstanceBatch:
         self._keep.append(x)
         self._grow_scratch(nx)
 
-    def bind_derivatives(self, dx: np.ndarray, first: int) -> None:
-        """ME: the next calls with ``GET_DERIVATIVES`` write into rows ``first ..`` of `dx`."""
-        self._batch.dx = _values(dx, first)
-        self._keep.append(dx)
+    def bind_derivatives(self, targets: Sequence[np.ndarray], first: int) -> None:
+        """ME: the calls with ``GET_DERIVATIVES`` write into rows ``first ..`` of one of the
+        matrices `targets` (the first until :meth:`use_derivatives` chooses another)."""
+        self._dx = [_values(dx, first) for dx in targets]
+        self._batch.dx = self._dx[0]
+        self._keep += list(targets)
+
+    def use_derivatives(self, i: int) -> None:
+        """ME: the next calls with ``GET_DERIVATIVES`` write into bound target `i`."""
+        self._batch.dx = self._dx[i]
 
     def _grow_scratch(self, size: int) -> None:
         if size > len(self._scratch):

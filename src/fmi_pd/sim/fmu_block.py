@@ -395,11 +395,13 @@ class FMURunner(Runner):
             self.jacobian_rows = lo + len(block.variable_outputs)
         if states is not None:
             self.batch.bind_states(states[1] - states[0], run.state, states[0])
-            self.batch.bind_derivatives(run.slopes[0], states[0])
+            self.batch.bind_derivatives(run.slopes, states[0])
         # The flags of each phase's call.
         read = GET_OUTPUTS | (SET_INPUTS if self.feeds_through else 0)
         self._evaluate_flags = read
         self._stage_flags = SET_TIME | (SET_STATES if states is not None else 0)
+        self._begin_stage_flags = self._stage_flags
+        self._outputs_at_stage_begin = False
         self._step_flags = DO_STEP
         self._fused = False
         # Which block is in the FMU's code right now, for a reader of the run's file when
@@ -518,7 +520,16 @@ class FMURunner(Runner):
         no Jacobian outputs, needs one call per step when it is the loop's only CS FMU and
         nothing is integrated between its inputs and its step: set the inputs, ``doStep``, get
         the outputs (those of the next communication point, which is when the master reads
-        them). With other CS FMUs, all inputs must be set before any step, as phase 5 does."""
+        them). With other CS FMUs, all inputs must be set before any step, as phase 5 does.
+
+        An ME FMU evaluated at the integrator's stages, whose outputs do not feed through and
+        that has no Jacobian outputs, gives its stage outputs in the call that sets the
+        stage's time and states (:meth:`begin_stage`): nothing the stage blocks compute
+        before its evaluation could change them."""
+        if (self.me and self.name in staged and not self.feeds_through
+                and self.jacobian is None):
+            self._outputs_at_stage_begin = True
+            self._begin_stage_flags = self._stage_flags | GET_OUTPUTS
         if (not self.me and self.k is None and not self.feeds_through and self.jacobian is None
                 and not self.run.integrated_any and len(self.run.cs) == 1
                 and self.run.loop.master != "jacobi" and self.slow_outputs is None
@@ -614,16 +625,17 @@ class FMURunner(Runner):
         self._report(t)
 
     def begin_stage(self, t: float) -> None:
-        """ME: time and states of an integrator stage."""
+        """ME: time and states of an integrator stage (and the outputs, see :meth:`prepare`)."""
         try:
-            self._call(self._stage_flags, t)
+            self._call(self._begin_stage_flags, t)
         except Exception as exc:
             raise self.failed(exc) from exc
 
     def evaluate(self, n: int, t: float) -> None:
         """Outputs into the signal rows (after the inputs, if some feed through)."""
-        if (self.k is not None and n % self.k) or (self._fused and n > 0):
-            return  # held, or already read by the last step's call
+        if (self.k is not None and n % self.k) or (self._fused and n > 0) or (
+                n < 0 and self._outputs_at_stage_begin):
+            return  # held, or already read by the last step's call or by the stage's first
         try:
             if self.discrete is not None and self.feeds_through and n >= 0:
                 self._set_discrete_inputs(t)
@@ -649,7 +661,7 @@ class FMURunner(Runner):
         try:
             if row == 0 and self.discrete is not None:
                 self._set_discrete_inputs(t)
-            self.batch.bind_derivatives(self.run.slopes[row], self.states[0])
+            self.batch.use_derivatives(row)
             inputs = SET_INPUTS if row == 0 or self.inputs_change_at_stages else 0
             self._call(inputs | GET_DERIVATIVES, t)
         except Exception as exc:

@@ -133,21 +133,21 @@ class PythonRunner(Runner):
         self.lo = run.slot[(name, block.output_names[0])] if block.output_names else 0
         self.hi = self.lo + len(block.output_names)
         self.rows = run.values[self.lo:self.hi]  # a view: the block's output rows
+        self.row_views = tuple(self.rows)  # one view per output row, made once
         self.n_outputs = len(block.output_names)
         x0 = np.asarray(block.initial_state(), dtype=float).reshape(-1)
         self.updates = bool(len(x0)) and k is not None
+        self.x: Any = ()  # the continuous states given to the block: none, or ...
         if states is not None:
             run.state[states[0]:states[1]] = x0[:, None]
-            self.x = run.state[states[0]:states[1]]  # a view: the stepper integrates it
+            self.x = run.state[states[0]:states[1]]  # ... a view: the stepper integrates it
         self.discrete = np.repeat(x0[:, None], self.n, axis=1)
         self.outputs = block.outputs
-        # The evaluation, chosen once: sampled / with states / other.
+        # The evaluation, chosen once: sampled / continuous.
         if not block.output_names:
             self.evaluate = self._nothing
         elif k is not None:
             self.evaluate = self._evaluate_sampled
-        elif states is not None:
-            self.evaluate = self._evaluate_states
         else:
             self.evaluate = self._evaluate
 
@@ -159,19 +159,13 @@ class PythonRunner(Runner):
         if type(y) is np.ndarray:
             self.rows[...] = y.reshape(self.n_outputs, -1)
             return
-        for row, value in zip(self.rows, y):
+        for row, value in zip(self.row_views, y):
             row[...] = value
 
     def _nothing(self, n: int, t: float) -> None:
         pass
 
     def _evaluate(self, n: int, t: float) -> None:
-        try:
-            self._write(self.outputs(t, (), self.inputs()))
-        except Exception as exc:
-            raise self.failed(exc) from exc
-
-    def _evaluate_states(self, n: int, t: float) -> None:
         try:
             self._write(self.outputs(t, self.x, self.inputs()))
         except Exception as exc:
@@ -218,7 +212,9 @@ class TimeTableRunner(Runner):
     Its outputs depend on time only, so they are the same for every point and every run
     state: :meth:`~fmi_pd.sim.block.Block.outputs_at` computes them for a whole chunk of the
     half-step grid ``t0 + j h / 2`` (the grid points and the integrator's stages) at once,
-    and each evaluation copies one column into the signal rows.
+    and each evaluation copies one column into the signal rows. The rows are the block's
+    own, so an evaluation at the grid time they already hold (RK4's second midpoint stage,
+    a step's first evaluation after the stage at its time) leaves them as they are.
     """
 
     CHUNK = 2048  # grid points per chunk
@@ -231,7 +227,8 @@ class TimeTableRunner(Runner):
             :len(block.output_names)] if block.output_names else None
         self.t0, self.h = run.t0, run.h
         self.first = 0  # the half-step index of the chunk's first column
-        self.table = np.empty((len(block.output_names), 0))
+        self.written = -1  # the half-step index whose column the rows hold
+        self.columns = np.empty((0, len(block.output_names), 1))  # the chunk, column by column
         if not block.output_names:
             self.evaluate = lambda n, t: None
 
@@ -246,15 +243,18 @@ class TimeTableRunner(Runner):
         if table.shape != (len(self.block.output_names), len(times)):
             raise InputError(f"{type(self.block).__name__}.outputs_at returned shape "
                              f"{table.shape}, expected {(len(self.block.output_names), len(times))}")
-        self.table = table
+        self.columns = np.ascontiguousarray(table.T)[:, :, None]  # columns[i]: a (k, 1) view
 
     def evaluate(self, n: int, t: float) -> None:
         j = int(round((t - self.t0) * self.half / self.h)) if n < 0 else n * self.half
+        if j == self.written:
+            return
         column = j - self.first
-        if not 0 <= column < self.table.shape[1]:
+        if not 0 <= column < len(self.columns):
             try:
                 self._chunk(j)
             except Exception as exc:
                 raise self.failed(exc) from exc
             column = 0
-        self.rows[:, :] = self.table[:, column:column + 1]
+        self.rows[...] = self.columns[column]
+        self.written = j
