@@ -84,7 +84,9 @@ class PWM(Block):
         if self.quantize:
             high = np.where(high >= 0.5, 1.0, 0.0)
         # u_min + span * high, with the levels exact (u_min + span may not round to u_max)
-        return (np.where(high == 1.0, self.u_max, self.u_min + self._span * high),)
+        y = self.u_min + self._span * high
+        y[high == 1.0] = self.u_max
+        return (y,)
 
     def update(self, t: float, x: Signals, u: Signals) -> Signals:
         if round((t - self._t0) * self._inv_h) % self._k:

@@ -157,7 +157,6 @@ class InstanceBatch:
         self._scratch = np.zeros(1)
         self._batch.scratch = self._scratch.ctypes.data
         self._function = _loop()[1]
-        self._flags = c_int()
         self._time, self._step = c_double(), c_double()
         self._args = (ctypes.byref(self._functions), ctypes.byref(self._batch))
 
@@ -214,8 +213,8 @@ class InstanceBatch:
     def call(self, flags: int, t: float = 0.0, h: float = 0.0) -> int:
         """One phase (the `flags`, in the order of batch.c) for every running instance;
         returns how many stopped in it (see :meth:`failure`)."""
-        self._flags.value, self._time.value, self._step.value = flags, t, h
-        stopped = self._function(*self._args, self._flags, self._time, self._step)
+        self._time.value, self._step.value = t, h
+        stopped = self._function(*self._args, flags, self._time, self._step)  # flags: a C int
         if stopped:
             self._explain(t, h)
         return stopped

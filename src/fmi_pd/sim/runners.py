@@ -141,6 +141,10 @@ class PythonRunner(Runner):
         if states is not None:
             run.state[states[0]:states[1]] = x0[:, None]
             self.x = run.state[states[0]:states[1]]  # ... a view: the stepper integrates it
+            # The block's rows of each slope matrix, and each of those rows, as views.
+            self.slopes = [k[states[0]:states[1]] for k in run.slopes]
+            self.slope_rows = [tuple(k) for k in self.slopes]
+            self.block_derivatives = block.derivatives
         self.discrete = np.repeat(x0[:, None], self.n, axis=1)
         self.outputs = block.outputs
         # The evaluation, chosen once: sampled / continuous.
@@ -192,15 +196,15 @@ class PythonRunner(Runner):
 
     def derivatives(self, t: float, row: int) -> None:
         try:
-            dx = self.block.derivatives(t, self.x, self.inputs())
-            slope = self.run.slopes[row][self.states[0]:self.states[1]]
+            dx = self.block_derivatives(t, self.x, self.inputs())
+            slope = self.slopes[row]
             if type(dx) is np.ndarray and dx.shape == slope.shape:
                 slope[...] = dx
             elif len(dx) != len(slope):
                 raise InputError(f"{type(self.block).__name__}.derivatives returned "
                                  f"{len(dx)} values, expected {len(slope)}")
             else:
-                for target, value in zip(slope, dx):
+                for target, value in zip(self.slope_rows[row], dx):
                     target[...] = value
         except Exception as exc:
             raise self.failed(exc) from exc

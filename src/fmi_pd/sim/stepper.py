@@ -185,12 +185,10 @@ class Stepper:
         for runner in self.me:
             runner.inputs_change_at_stages = any(
                 loop.sources[(runner.name, port)][0] in staged for port in runner.connected)
-        # The calls of an integrator stage (:meth:`_stage`), and the integrators' buffers.
+        # The calls of an integrator stage (:meth:`_stage`), made once.
         self._stage_begin = [r.begin_stage for r in self.me]
         self._stage_evaluate = [r.evaluate for r in self.stage_order]
         self._stage_derivatives = [r.derivatives for r in self.integrated]
-        self._x0 = np.empty_like(self.state)
-        self._sums = (np.empty_like(self.state), np.empty_like(self.state))
 
     def _stage_blocks(self, order: list[str]) -> list[Runner]:
         """The runners re-evaluated at integrator stages, in evaluation order.
@@ -365,29 +363,18 @@ class Stepper:
             f(t, row)
 
     def _rk4(self, n: int, t: float) -> None:
-        """Classic RK4 over [t_n, t_n + h] (k1 is already in ``slopes[0]``).
-
-        The stage states ``x0 + (c h) k`` and the final ``x0 + h/6 (k1 + k4) + h/3 (k2 + k3)``
-        are computed in place, operation by operation in that order."""
-        x, x0, (k1, k2, k3, k4), h = self.state, self._x0, self.slopes, self.h
-        np.copyto(x0, x)
+        """Classic RK4 over [t_n, t_n + h] (k1 is already in ``slopes[0]``)."""
+        x, (k1, k2, k3, k4), h = self.state, self.slopes, self.h
+        x0 = x.copy()
         for k, row, c in ((k1, 1, 0.5), (k2, 2, 0.5), (k3, 3, 1.0)):
-            np.multiply(c * h, k, out=x)
-            np.add(x0, x, out=x)
+            x[...] = x0 + (c * h) * k
             self._stage(self.t0 + (n + c) * h, row)
-        a, b = self._sums
-        np.add(k1, k4, out=a)
-        np.multiply(h / 6.0, a, out=a)
-        np.add(k2, k3, out=b)
-        np.multiply(h / 3.0, b, out=b)
-        np.add(x0, a, out=x)
-        np.add(x, b, out=x)
+        w1, w2 = h / 6.0, h / 3.0
+        x[...] = x0 + w1 * (k1 + k4) + w2 * (k2 + k3)
 
     def _euler(self, n: int, t: float) -> None:
-        """Explicit Euler over [t_n, t_n + h]: ``x + h k1``, in place."""
-        step = self._sums[0]
-        np.multiply(self.h, self.slopes[0], out=step)
-        np.add(self.state, step, out=self.state)
+        """Explicit Euler over [t_n, t_n + h]."""
+        self.state[...] = self.state + self.h * self.slopes[0]
 
     def free(self) -> None:
         """Free what the runners allocated (FMU instances) and the recorder's file."""
