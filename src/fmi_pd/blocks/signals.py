@@ -69,7 +69,8 @@ class Sum(Block):
         self.weights, self.m = [float(w) for w in terms.values()], int(m)
         names = [n for base in terms for n in vector_names(base, m)]
         super().__init__(names, vector_names(output, m))
-        # Per output i, its terms (input index k m + i, weight); a weight 1 needs no product.
+        # Per output i, its terms (input index k m + i, weight; None for a weight 1, since
+        # 1 * u is u exactly and needs no product).
         self._terms = [[(k * self.m + i, None if w == 1.0 else w)
                         for k, w in enumerate(self.weights)] for i in range(self.m)]
 

@@ -542,7 +542,7 @@ class FMURunner(Runner):
         self.active.value = self.index
         if flags & SET_INPUTS:
             if self.gather is not None:
-                np.take(self.run.values, self.gather, axis=0, out=self.u)
+                self.run.values.take(self.gather, axis=0, out=self.u)
             if self.slow_inputs is not None:
                 self._set_slow()
         stopped = self.batch.call(flags, t, h)
@@ -606,7 +606,7 @@ class FMURunner(Runner):
         """ME: time and states at t_n; after an accepted step, completedIntegratorStep."""
         try:
             self._call(self._stage_flags | (COMPLETED_STEP if n > 0 else 0), t)
-            if n > 0 and self.batch.events.any():
+            if n > 0 and np.count_nonzero(self.batch.events):  # (cheaper than .any())
                 self._events(t)
         except Exception as exc:
             raise self.failed(exc) from exc

@@ -13,6 +13,7 @@ with the name of the simulator where a failure was caught).
 
 from __future__ import annotations
 
+from functools import partial
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -41,14 +42,14 @@ class BlockError(FmiPdError):
 
 
 def rows_of(values: np.ndarray, slots: list[int]) -> Any:
-    """A function returning rows `slots` of `values` (a view when they are consecutive)."""
+    """A function returning rows `slots` of `values` (a view when they are consecutive, else
+    a copy by ``ndarray.take``, which costs less per call than indexing by an array)."""
     if not slots:
         return lambda: ()
     if slots == list(range(slots[0], slots[0] + len(slots))):
         view = values[slots[0]:slots[0] + len(slots)]
         return lambda: view
-    index = np.asarray(slots)
-    return lambda: values[index]
+    return partial(values.take, np.asarray(slots), 0)  # values.take(slots, axis=0)
 
 
 class Runner:

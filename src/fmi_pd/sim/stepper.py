@@ -363,18 +363,21 @@ class Stepper:
             f(t, row)
 
     def _rk4(self, n: int, t: float) -> None:
-        """Classic RK4 over [t_n, t_n + h] (k1 is already in ``slopes[0]``)."""
+        """Classic RK4 over [t_n, t_n + h] (k1 is already in ``slopes[0]``).
+
+        Each new state is the last sum written straight into ``x`` (``np.add(a, b, x)``: one
+        numpy call less than ``x[...] = a + b``, which counts at ``N = 1``)."""
         x, (k1, k2, k3, k4), h = self.state, self.slopes, self.h
         x0 = x.copy()
         for k, row, c in ((k1, 1, 0.5), (k2, 2, 0.5), (k3, 3, 1.0)):
-            x[...] = x0 + (c * h) * k
+            np.add(x0, (c * h) * k, x)  # x = x0 + (c h) k
             self._stage(self.t0 + (n + c) * h, row)
         w1, w2 = h / 6.0, h / 3.0
-        x[...] = x0 + w1 * (k1 + k4) + w2 * (k2 + k3)
+        np.add(x0 + w1 * (k1 + k4), w2 * (k2 + k3), x)  # x = x0 + w1 (k1 + k4) + w2 (k2 + k3)
 
     def _euler(self, n: int, t: float) -> None:
-        """Explicit Euler over [t_n, t_n + h]."""
-        self.state[...] = self.state + self.h * self.slopes[0]
+        """Explicit Euler over [t_n, t_n + h]: ``x = x + h k1``."""
+        np.add(self.state, self.h * self.slopes[0], self.state)
 
     def free(self) -> None:
         """Free what the runners allocated (FMU instances) and the recorder's file."""
