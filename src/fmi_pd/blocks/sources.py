@@ -92,7 +92,9 @@ class Expression(Block):
             y = self.function(times)
             return np.broadcast_to(np.asarray(y, dtype=float).reshape(
                 len(self.output_names), -1), (len(self.output_names), len(times)))
-        return np.array([self.outputs(t, (), ()) for t in times.tolist()]).T
+        # One call per time, its values made floats by numpy (as float() in outputs()).
+        table = np.array([self.function(t) for t in times.tolist()], dtype=float)
+        return table.reshape(len(times), -1).T
 
 
 class PiecewiseLinear(Block):
