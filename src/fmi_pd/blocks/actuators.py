@@ -83,8 +83,10 @@ class PWM(Block):
         high = np.minimum(np.maximum(delta * self._k - j, 0.0), 1.0)  # step j's part high
         if self.quantize:
             high = np.where(high >= 0.5, 1.0, 0.0)
-        # u_min + span * high, with the levels exact (u_min + span may not round to u_max)
-        y = self.u_min + self._span * high
+        # u_min + span * high, with the levels exact (u_min + span may not round to u_max):
+        # a new array (0-d for one number), its high entries set by mask (at N = 1 cheaper
+        # than np.where with scalars)
+        y = np.asarray(self.u_min + self._span * high)
         y[high == 1.0] = self.u_max
         return (y,)
 
