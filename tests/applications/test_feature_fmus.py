@@ -13,6 +13,7 @@ from fmi_pd.cli import main
 from fmi_pd.scenario.design_step import design_scenario
 from fmi_pd.sim import read_csv
 from helpers.feature_fmus import build_pythonfmu
+from helpers.scenario_files import PD_CONNECT
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -41,13 +42,7 @@ r = ["0.5*sin(t)"]
 [blocks.pd]
 type = "PDLaw"
 
-[connect]
-"pd.r" = "ref.r"
-"pd.dr" = "ref.dr"
-"pd.y" = "plant.@y"
-"pd.dy" = "plant.@dy"
-"plant.@u" = "pd.u"
-
+""" + PD_CONNECT + """
 [design]
 form = "identity"
 a = 5.0
@@ -132,13 +127,7 @@ type = "PDLaw"
 a = 5.0
 G = 1.0
 
-[connect]
-"pd.r" = "ref.r"
-"pd.dr" = "ref.dr"
-"pd.y" = "plant.@y"
-"pd.dy" = "plant.@dy"
-"plant.@u" = "pd.u"
-
+""" + PD_CONNECT + """
 [[check]]
 name = "tracking error"
 signal = "pd.e"
@@ -188,13 +177,7 @@ a = 5.0
 G = 3.0
 
 {block}
-[connect]
-"pd.r" = "ref.r"
-"pd.dr" = "ref.dr"
-"pd.y" = "plant.@y"
-"pd.dy" = "plant.@dy"
-"plant.@u" = "pd.u"
-"plant.d" = "sensor.d"
+""" + PD_CONNECT + """"plant.d" = "sensor.d"
 
 [[check]]
 name = "tracking error"

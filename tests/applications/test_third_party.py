@@ -14,6 +14,7 @@ from fmi_pd.cli import main
 from fmi_pd.scenario.design_step import design_scenario
 from helpers.feature_fmus import build_pythonfmu
 from helpers.paths import TEST_SCENARIOS, THIRD_PARTY
+from helpers.scenario_files import PD_CONNECT
 
 needs_shared = pytest.mark.skipif(not THIRD_PARTY.is_dir(),
                                   reason="shared/third_party_fmus is not beside the clone")
@@ -58,13 +59,7 @@ r = ["0.5*sin(t)"]
 [blocks.pd]
 type = "PDLaw"  # a and G = g I come from [design]
 
-[connect]
-"pd.r" = "ref.r"
-"pd.dr" = "ref.dr"
-"pd.y" = "plant.@y"
-"pd.dy" = "plant.@dy"
-"plant.@u" = "pd.u"
-
+""" + PD_CONNECT + """
 [design]
 form = "identity"
 a = {a}

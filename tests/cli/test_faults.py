@@ -26,7 +26,7 @@ from fmi_pd.cli import main
 from fmi_pd.sim import read_csv
 from helpers.processes import fmi_pd, no_process_left, run_processes, session_processes
 from helpers.feature_fmus import build_pythonfmu
-from helpers.scenario_files import faulty_scenario, write_scenario
+from helpers.scenario_files import PD_CONNECT, faulty_scenario, write_scenario
 
 STEP, T_FAULT = 1e-3, 0.5
 #: The rows a run that fails at T_FAULT completes: t = 0, 1 ms, ..., 499 ms.
@@ -114,13 +114,7 @@ type = "PDLaw"
 a = 5.0
 G = 1.0
 
-[connect]
-"pd.r" = "ref.r"
-"pd.dr" = "ref.dr"
-"pd.y" = "plant.@y"
-"pd.dy" = "plant.@dy"
-"plant.@u" = "pd.u"
-
+""" + PD_CONNECT + """
 [[check]]
 name = "tracking"
 signal = "pd.e"

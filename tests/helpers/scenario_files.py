@@ -6,8 +6,18 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-__all__ = ["AGV", "write_scenario", "agv_scenario", "settles_scenario", "FAULT_MODES",
+__all__ = ["PD_CONNECT", "AGV", "write_scenario", "agv_scenario", "settles_scenario", "FAULT_MODES",
            "faulty_scenario"]
+
+#: The ``[connect]`` table of the PD law of eq. 18 (block ``pd``) around the plant: the
+#: reference and the plant's y, dy in, the law's u to the plant (more lines may follow).
+PD_CONNECT = """[connect]
+"pd.r" = "ref.r"
+"pd.dr" = "ref.dr"
+"pd.y" = "plant.@y"
+"pd.dy" = "plant.@dy"
+"plant.@u" = "pd.u"
+"""
 
 #: ``{a}``, ``{G}`` and ``{bound}`` are the PD law's a and G and the check's bound.
 AGV = """
@@ -34,13 +44,7 @@ type = "PDLaw"
 a = {a}
 G = {G}
 
-[connect]
-"pd.r" = "ref.r"
-"pd.dr" = "ref.dr"
-"pd.y" = "plant.@y"
-"pd.dy" = "plant.@dy"
-"plant.@u" = "pd.u"
-
+""" + PD_CONNECT + """
 [[check]]
 name = "tracking"
 signal = "pd.e"

@@ -11,7 +11,7 @@ import pytest
 
 from helpers.masters import run_libcosim
 from helpers.paths import SCENARIOS, THIRD_PARTY
-from helpers.scenario_files import agv_scenario, write_scenario
+from helpers.scenario_files import PD_CONNECT, agv_scenario, write_scenario
 from helpers.ssp_files import EDRIVE_J, edrive_ssp
 
 from fmi_pd.errors import InputError
@@ -228,13 +228,7 @@ type = "PDLaw"
 a = 20.0
 G = 0.4
 
-[connect]
-"pd.r" = "ref.r"
-"pd.dr" = "ref.dr"
-"pd.y" = "plant.@y"
-"pd.dy" = "plant.@dy"
-"plant.@u" = "pd.u"
-"""
+""" + PD_CONNECT
 
 
 def test_a_plant_from_an_ssp_exports_with_all_its_components(tmp_path):

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from helpers.paths import THIRD_PARTY
-from helpers.scenario_files import write_scenario
+from helpers.scenario_files import PD_CONNECT, write_scenario
 from helpers.ssp_files import EDRIVE_J, edrive_ssd_folder, edrive_ssp
 
 from fmi_pd.errors import InputError
@@ -55,13 +55,7 @@ d = ["edrive.M_B"]
 y = ["edrive.phiA"]
 dy = ["edrive.wA"]
 
-[connect]
-"pd.r" = "ref.r"
-"pd.dr" = "ref.dr"
-"pd.y" = "plant.@y"
-"pd.dy" = "plant.@dy"
-"plant.@u" = "pd.u"
-"""
+""" + PD_CONNECT
 
 # The same loop by hand: the mechanics as the plant, the other two as FMU blocks.
 BY_HAND = HEAD + f"""

@@ -26,7 +26,7 @@ from fmi_pd.scenario.hypotheses import HypothesisMonitor, held_hypotheses
 from fmi_pd.scenario.runs import Terms, run_scenario
 from fmi_pd.scenario.soundness import soundness
 from fmi_pd.scenario.junit import write_junit
-from helpers.scenario_files import write_scenario
+from helpers.scenario_files import PD_CONNECT, write_scenario
 
 AGV_T2 = """
 [scenario]
@@ -49,13 +49,7 @@ r = ["{r}"]
 [blocks.pd]
 type = "PDLaw"
 
-[connect]
-"pd.r" = "ref.r"
-"pd.dr" = "ref.dr"
-"pd.y" = "plant.@y"
-"pd.dy" = "plant.@dy"
-"plant.@u" = "pd.u"
-
+""" + PD_CONNECT + """
 [design]
 form = "identity"
 a = 5.0
