@@ -250,3 +250,20 @@ def test_a_folder_whose_sources_leave_it_cannot_travel_to_dask_and_says_so(tmp_p
                                          r"as an \.ssp archive") as info:
         _contents(".ssp", folder)
     assert "\n" not in str(info.value)
+
+
+def test_a_folder_travels_to_dask_as_its_ssd_and_the_files_it_uses(tmp_path, scenarios):
+    """Only what the system reads is packed: the ``.ssd``, the components' FMUs and the
+    ``.ssv`` of its bindings, not whatever else lies in the folder."""
+    import io
+
+    from fmi_pd.export.ssp import read_ssp
+    from fmi_pd.scenario.cluster import _contents
+
+    folder = tmp_path / "edrive_folder"
+    (folder / "notes.txt").write_text("not part of the system")
+    system = read_ssp(folder)
+    assert "resources/edrive.ssv" in system.files
+    assert {c.source for c in system.components} <= set(system.files)
+    with zipfile.ZipFile(io.BytesIO(_contents(".ssp", folder))) as archive:
+        assert sorted(archive.namelist()) == sorted(["SystemStructure.ssd", *system.files])

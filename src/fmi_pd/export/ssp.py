@@ -160,6 +160,9 @@ class SystemStructure:
         The ``osp:FixedStepAlgorithm baseStepSize``.
     source : str
         Where it was read from (the reader's messages name it).
+    files : tuple of str
+        The files of the SSP the reader used besides the ``.ssd`` (the components' FMUs, the
+        ``.ssv`` of parameter bindings), relative to the ``.ssd``'s folder, in the order read.
     """
 
     name: str
@@ -171,6 +174,7 @@ class SystemStructure:
     stop_time: float | None = None
     step: float | None = None
     source: str = ""
+    files: tuple[str, ...] = ()
 
     def component(self, name: str) -> Component:
         """The component called `name` (KeyError naming it)."""
@@ -501,6 +505,7 @@ class _Files:
     def __init__(self, path: Path) -> None:
         self.path = path
         self.archive: zipfile.ZipFile | None = None
+        self.used: list[str] = []  # the names resolved, in order (SystemStructure.files)
         if path.is_dir():
             self.root, self.ssd_name = path, _SSD_NAME
         elif zipfile.is_zipfile(path):
@@ -536,6 +541,7 @@ class _Files:
         if self.archive is not None and (joined == ".." or joined.startswith("../")):
             raise InputError(f"{self.describe(self.ssd_name)}: {_label(element)}: source "
                              f"{relative!r} leaves the archive")
+        self.used.append(joined)
         return joined
 
     def read(self, name: str, element: etree._Element | None = None) -> bytes:
@@ -785,7 +791,8 @@ def _read(files: _Files, extract_to: Path | None) -> SystemStructure:
     return SystemStructure(
         name=root.get("name") or system.get("name") or "", components=tuple(components),
         connections=tuple(connections), connectors=_connectors(where, system), parameters=own,
-        start_time=start_time, stop_time=stop_time, step=step, source=str(files.path))
+        start_time=start_time, stop_time=stop_time, step=step, source=str(files.path),
+        files=tuple(dict.fromkeys(files.used)))
 
 
 def read_ssp(path: str | Path, extract_to: str | Path | None = None) -> SystemStructure:

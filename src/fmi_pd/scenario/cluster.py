@@ -86,30 +86,25 @@ def _plant_file(scenario: Scenario) -> tuple[str, Path]:
 
 
 def _packed_ssp(path: Path) -> bytes:
-    """An SSP folder (or the folder of an ``.ssd`` file) as the bytes of an ``.ssp``
-    archive: every file under the folder, the ``.ssd`` as ``SystemStructure.ssd``.
+    """An SSP folder (or an ``.ssd`` file) as the bytes of an ``.ssp`` archive: the ``.ssd``
+    as ``SystemStructure.ssd`` and the files it uses (:attr:`SystemStructure.files`).
 
-    A worker shares no filesystem with us, so the system travels as one archive; a source
-    that leaves the folder cannot travel with it and is refused here, naming the SSP (the
-    archive's own reader would refuse it on every worker)."""
-    folder, ssd = (path, path / "SystemStructure.ssd") if path.is_dir() else (path.parent, path)
+    A worker shares no filesystem with us, so the system travels as one archive; a file
+    outside the ``.ssd``'s folder cannot travel in it and is refused here, naming the SSP
+    (the archive's own reader would refuse it on every worker)."""
+    system = read_ssp(path)
+    outside = [name for name in system.files if name == ".." or name.startswith("../")]
+    if outside:
+        raise InputError(f"{path}: cannot be sent to the Dask workers as one archive "
+                         f"({outside[0]!r} leaves the archive); give the plant as an .ssp "
+                         f"archive")
+    ssd = path / "SystemStructure.ssd" if path.is_dir() else path
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.write(ssd, "SystemStructure.ssd")
-        for file in sorted(folder.rglob("*")):
-            if file.is_file() and file.suffix != ".ssd":
-                archive.write(file, file.relative_to(folder).as_posix())
-    data = buffer.getvalue()
-    with tempfile.TemporaryDirectory(prefix="fmi-pd-ssp-") as scratch:
-        packed = Path(scratch) / "system.ssp"
-        packed.write_bytes(data)
-        try:
-            read_ssp(packed)
-        except InputError as exc:
-            raise InputError(f"{path}: cannot be sent to the Dask workers as one archive "
-                             f"({str(exc).split(': ', 1)[-1]}); give the plant as an .ssp "
-                             f"archive") from None
-    return data
+        for name in system.files:
+            archive.write(ssd.parent / name, name)
+    return buffer.getvalue()
 
 
 def _shipped(scenario: Scenario) -> dict[str, tuple[str, Path]]:
