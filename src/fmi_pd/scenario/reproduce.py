@@ -194,8 +194,8 @@ def reproduce(out_dir: str | Path = "results/reproduce", scenarios: list[Path] |
     loaded = [load_scenario(path) for path in (scenarios or shipped_scenarios())]
     for scenario in loaded:  # every FMU built and checked once, before the workers share them
         scenario_fmus(scenario)
-    extraction_root()
-    prepare()
+    extraction_root()  # the extraction folder and the fork server made here once, not by
+    prepare()  # two workers at the same time
     workers = max(1, min(len(loaded), workers or os.cpu_count() or 1))
     stop = threading.Event()
     outcomes = []
