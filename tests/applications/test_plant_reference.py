@@ -105,8 +105,13 @@ def test_model_exchange_matches_solve_ivp(plant_fmus, model):
     with open_fmu(plant_fmus[model], start=overrides) as o:
         p = _parameters(o, model, overrides)
         x0 = np.array(o.fmu.getReal([o.vr[s] for s in states]))
+    # The DC motor's current (L/R = 5 ms) is stiff: DOP853's values at t_eval missed it by
+    # 1.8e-6 under scipy 1.17, where CVode and Radau agree to 1e-9 (Radau takes minutes on the
+    # robot, which DOP853 follows)
+    method, tolerances = ("Radau", (1e-12, 1e-14)) if model == "AGVDCMotor" else \
+        ("DOP853", (RTOL, ATOL))
     ref = solve_ivp(rhs, (0.0, t_end), x0, t_eval=result["time"], args=(inputs, p),
-                    method="DOP853", rtol=RTOL, atol=ATOL)
+                    method=method, rtol=tolerances[0], atol=tolerances[1])
     got = np.array([result[s] for s in states])
     worst = float(np.max(np.abs(got - ref.y)))
     print(f"{model} ME (fmpy CVode, rtol 1e-10): worst |x_fmu - x_ref| = {worst:.2e}")
