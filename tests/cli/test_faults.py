@@ -221,8 +221,9 @@ def test_a_signal_stops_check_within_2_s_with_no_orphan_and_incomplete_outputs(
     scenario = faulty_scenario(tmp_path, fault_fmus["2.0"], "hang", M_fault=1.0)
     command = ["check", str(scenario), "--workers", "2", "--junit", "junit.xml"]
     with fmi_pd(command, tmp_path) as run:
-        # a run process alive for over 1.5 s is the hanging batch (the other one, of M = 0.5,
-        # may finish between two looks at it)
+        # the hanging batch: the one run process left, alive for over 1.5 s (both batches start
+        # together on the two workers; the other one, of M = 0.5, may finish between two looks
+        # at it, or, on a slow machine, run for more than 1.5 s itself)
         seen: dict[int, float] = {}
         hanging: set[int] = set()
         deadline = time.monotonic() + 90
@@ -230,7 +231,8 @@ def test_a_signal_stops_check_within_2_s_with_no_orphan_and_incomplete_outputs(
             now, alive = time.monotonic(), set(run_processes(run.pid))
             for pid in alive:
                 seen.setdefault(pid, now)
-            hanging = {pid for pid in alive if now - seen[pid] > 1.5}
+            hanging = {pid for pid in alive if now - seen[pid] > 1.5} if len(alive) == 1 \
+                else set()
             time.sleep(0.05)
         assert hanging, "the hanging batch did not start"
         assert run.poll() is None
