@@ -115,3 +115,18 @@ def test_left_extension_of_remark_10():
         assert ext(2.0 - 1e-9)[k] == pytest.approx(ext(2.0 + 1e-9)[k], abs=1e-6)
     t = np.array([2.0, 3.5, 9.0])
     np.testing.assert_allclose(ext(t).ddr, ref(t - 2.0).ddr)
+
+
+def test_a_time_has_the_same_bits_alone_as_among_others():
+    """The design asks the reference at a few times of one segment per step (the fast path)
+    and at hundreds across segments: a time's value may not depend on which."""
+    ref = bessel_reference([0, 1, 3, 6], [[0, 2], [0, 2], [1, -1], [1, 0]], OMEGA_B)
+    t = np.array([-0.5, 0.2, 0.7, 1.0, 2.5, 2.9, 3.0, 5.5, 6.0, 9.0])
+    together = ref.evaluate(t)
+    for i, ti in enumerate(t):
+        alone = ref.evaluate(np.array([ti]))
+        for got, want in zip(alone, together):
+            assert got[0].tobytes() == want[i].tobytes()
+    one_segment = np.array([1.1, 1.5, 2.9])
+    assert np.array_equal(np.stack(ref.evaluate(one_segment)),
+                          np.stack(ref.evaluate(np.r_[one_segment, 7.0]))[:, :3])

@@ -163,3 +163,23 @@ def test_a_point_asked_twice_in_a_call_is_probed_once():
     finally:
         batched.close()
         fresh.close()
+
+
+@pytest.mark.parametrize("n", [5, 63, 64, 65, 300])
+def test_each_distinct_point_is_computed_once_and_rows_come_back_in_order(n):
+    """`_once_per_point` (a dictionary for a few rows, a sort for many): every row's result is
+    its own distinct row's, and no distinct row is computed twice."""
+    from fmi_pd.plant.fmu_plant import _once_per_point
+    rng = np.random.default_rng(n)
+    keys = rng.integers(0, 4, size=(n, 3)).astype(float)
+    keys[::7, 0] = -0.0  # -0.0 and 0.0 differ bit for bit: two points
+    asked = []
+
+    def compute(rows):
+        asked.extend(keys[rows].tolist())
+        return keys[rows] * 10.0 + np.signbit(keys[rows])
+
+    got = _once_per_point(keys, compute)
+    np.testing.assert_array_equal(got, keys * 10.0 + np.signbit(keys))
+    distinct = {row.tobytes() for row in keys}
+    assert len(asked) == (n if len(distinct) == n else len(distinct))

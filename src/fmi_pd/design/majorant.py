@@ -180,6 +180,12 @@ def theorem1_majorant(
     return MajorantCurve(a, rho, -a * rho + values, values, "theorem1", 0, evaluate)
 
 
+def _each(rho: float | np.ndarray, n: int) -> np.ndarray:
+    """`rho` for each of `n` points, shape ``(n,)`` (one value repeated, or `n` values)."""
+    rho = np.asarray(rho, dtype=float)
+    return rho if rho.shape == (n,) else np.broadcast_to(rho, (n,))
+
+
 def _matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Batched ``A @ x`` for ``A (N, i, j)``, ``x (N, j)``."""
     return np.matmul(A, x[:, :, None])[:, :, 0]
@@ -271,12 +277,12 @@ class _Sampler:
     ) -> tuple[np.ndarray, ...]:
         """``u_hat, z_hat, H, w`` at the points ``z (N, D)`` (eqs. 34-35)."""
         a, m = self.a, self.m
-        rho = np.broadcast_to(np.asarray(rho, dtype=float), (len(z),))[:, None]
+        rho = _each(rho, len(z))[:, None]
         v = z[:, : 2 * m] / np.linalg.norm(z[:, : 2 * m], axis=1, keepdims=True)
         t = z[:, 2 * m]
-        p = np.tile(self.p0, (len(z), 1))
+        p = np.repeat(self.p0[None], len(z), axis=0)
         p[:, self.pfree] = z[:, 2 * m + 1 : 2 * m + 1 + self.pfree.size]
-        d = np.tile(self.d0, (len(z), 1))
+        d = np.repeat(self.d0[None], len(z), axis=0)
         d[:, self.dfree] = z[:, 2 * m + 1 + self.pfree.size :]
         if ref is None:
             ref = self.reference.evaluate(t)
@@ -294,7 +300,7 @@ class _Sampler:
     ) -> np.ndarray:
         """Eq. 51 integrand (``kind="eq51"``) or ``||w||`` (``"w"``) at points ``z (N, D)``."""
         a = self.a
-        rho = np.broadcast_to(np.asarray(rho, dtype=float), (len(z),))
+        rho = _each(rho, len(z))
         u_hat, z_hat, H, w = self.terms(rho, z, ref)
         if kind == "w":  # Theorem 3 adds 2 a n_max ||H||
             extra = 0.0 if not self.noise else 2 * a * self.noise * np.linalg.norm(H, 2, (1, 2))

@@ -157,31 +157,37 @@ class BesselFilteredReference(Reference):
         self._slopes = np.vstack(
             [np.diff(values, axis=0) / np.diff(times)[:, None], np.zeros((1, self.m))]
         )
+        f2_f1 = self.coefficients[1] / self.coefficients[0]
+        zero = np.zeros(self.m)
+        # alpha_k, beta_k of each segment (the particular solution), (K, 3, m)
+        self._alpha = np.stack([np.stack([u - f2_f1 * s, s, zero])
+                                for u, s in zip(values, self._slopes)])
+        self._beta = np.stack([np.stack([s, zero, zero]) for s in self._slopes])
         states = [np.asarray(state0, dtype=float)]
         for k in range(len(times) - 1):
             tau = np.array([times[k + 1] - times[k]])
-            states.append(self._segment(k, states[k], tau)[0])
+            states.append(self._segment(k, states[k] - self._alpha[k], tau)[0])
         self._states = np.stack(states)  # (K, 3, m) filter states at the breakpoints
+        self._free = self._states - self._alpha  # zeta_k - alpha_k, (K, 3, m)
 
-    def _segment(self, k: int, x0: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """Filter state ``(N, 3, m)`` at ``tau`` after breakpoint ``k`` from state ``x0``."""
-        u, s = self.values[k], self._slopes[k]
-        f1, f2, _ = self.coefficients
-        zero = np.zeros_like(s)
-        alpha = np.stack([u - f2 / f1 * s, s, zero])
-        beta = np.stack([s, zero, zero])
-        expm = np.real(
-            (self._V[None] * np.exp(np.outer(tau, self._lam))[:, None, :]) @ self._Vinv[None]
-        )
-        return expm @ (x0 - alpha)[None] + alpha[None] + tau[:, None, None] * beta[None]
+    def _segment(self, k: int, free: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Filter state ``(N, 3, m)`` at ``tau`` after breakpoint ``k``, where the state less
+        ``alpha_k`` is `free`."""
+        expm = np.real((self._V[None] * np.exp(tau[:, None] * self._lam[None, :])[:, None, :])
+                       @ self._Vinv[None])
+        return expm @ free[None] + self._alpha[k][None] + tau[:, None, None] * self._beta[k][None]
 
     def evaluate(self, t: np.ndarray) -> ReferenceSample:
         # Times before the first breakpoint continue the first segment backwards.
         k = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 1)
-        out = np.empty((len(t), 3, self.m))
-        for seg in np.unique(k):
-            sel = k == seg
-            out[sel] = self._segment(int(seg), self._states[seg], t[sel] - self.times[seg])
+        if len(k) and k.min() == k.max():  # one segment (the design's many small calls)
+            seg = int(k[0])
+            out = self._segment(seg, self._free[seg], t - self.times[seg])
+        else:
+            out = np.empty((len(t), 3, self.m))
+            for seg in np.unique(k):
+                sel = k == seg
+                out[sel] = self._segment(int(seg), self._free[seg], t[sel] - self.times[seg])
         return ReferenceSample(out[:, 0], out[:, 1], out[:, 2])
 
 

@@ -76,6 +76,8 @@ __all__ = ["FMUPlant", "fmu_plant", "PROBING"]
 PROBING = ("batched", "pointwise")
 
 _MAX_INSTANCES = 16
+#: Up to this many points, :func:`_once_per_point` finds the distinct ones by a dictionary.
+_FEW_POINTS = 64
 #: Newton iterations from the start states before a point is declared unreachable.
 _NEWTON_ITERATIONS = 50
 
@@ -201,7 +203,7 @@ class _Batched:
 
     def parameters(self, p: np.ndarray) -> np.ndarray:
         """The values of the plant's parameters at points with box and variable values `p`."""
-        values = np.tile(self.base, (len(p), 1))
+        values = np.repeat(self.base[None], len(p), axis=0)
         values[:, self.columns] = p
         return values
 
@@ -578,7 +580,7 @@ class FMUPlant(Plant):
         distinct ``(t, d, p)`` (the Jacobian of ``g J^T`` asks all its points at one).
         """
         n, m = len(t), self.m
-        x = np.tile(b.start, (n, 1))
+        x = np.repeat(b.start[None], n, axis=0)
         self._test_map(b, t, x, d, p)
         tolerance = 1e-12 * (1.0 + np.abs(target).max(axis=1))
         C = np.empty((n, 2 * m, self.nx))
@@ -719,7 +721,7 @@ class FMUPlant(Plant):
 
     def _default_d(self, n: int) -> np.ndarray:
         d = self.disturbance.center if self.disturbance.mu else np.zeros(0)
-        return np.tile(d, (n, 1))
+        return np.repeat(d[None], n, axis=0)
 
     def F_many(self, t, y, dy, p) -> np.ndarray:
         return self._batch(t, y, dy, self._default_d(len(t)), p)[0]
@@ -813,6 +815,17 @@ def _once_per_point(keys: np.ndarray, compute) -> np.ndarray:
     keys = np.ascontiguousarray(keys, dtype=float)
     if len(keys) < 2:
         return compute(np.arange(len(keys)))
+    if len(keys) <= _FEW_POINTS:  # a dictionary is quicker than a sort for a few rows
+        seen: dict[bytes, int] = {}  # a row's bytes -> its number among the distinct rows
+        first, inverse = [], []
+        for i, row in enumerate(keys):
+            number = seen.setdefault(row.tobytes(), len(seen))
+            if number == len(first):
+                first.append(i)
+            inverse.append(number)
+        if len(first) == len(keys):
+            return compute(np.arange(len(keys)))
+        return compute(np.array(first))[np.array(inverse)]
     rows = keys.view(np.dtype((np.void, keys.itemsize * keys.shape[1]))).ravel()
     _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
     if len(first) == len(keys):
