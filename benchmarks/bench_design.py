@@ -9,6 +9,12 @@ measured in this run; in-process design times, the plant FMU already built):
 * ``design_<scenario>_pointwise_seconds`` and ``design_<scenario>_speedup``: the same design
   probed point by point (``probing="pointwise"``, the probing before batching), and its ratio
   to the batched one.
+* ``design_<scenario>_fmu_share``: the part of that design spent inside the probing loop's C
+  calls (:func:`fmi_pd.fmi.probe.loop_seconds`: the FMU's own calls); the rest is the Python
+  and numpy around them.
+* ``machine_loop_seconds``: a fixed pure-Python loop (10^7 additions), first and last:
+  this machine's speed, by which figures of runs on different days compare (the machines
+  behind "2 cores" have differed by a factor of 3).
 * ``design_<scenario>_cached_seconds``: the design again with the probe cache holding its
   probes (a second ``fmi-pd design`` of an unchanged scenario).
 * ``design_<scenario>_same``: 1 when the two probings give the same headline numbers (g_min,
@@ -42,6 +48,7 @@ from pathlib import Path
 for _name in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # as fmi_pd.cli.main, before numpy
     os.environ.setdefault(_name, "1")
 
+from fmi_pd.fmi.probe import loop_seconds  # noqa: E402
 from fmi_pd.scenario import probe_cache  # noqa: E402
 from fmi_pd.scenario.design_step import design_scenario  # noqa: E402
 from fmi_pd.scenario.factories import plant_fmu_path  # noqa: E402
@@ -54,6 +61,17 @@ HEADLINE = ("g_min", "margin", "rho1", "rho2", "a_breve", "e_bound", "de_bound",
 def probed_scenarios() -> list[Path]:
     """The shipped scenarios whose design probes the plant FMU (a ``[design]`` table)."""
     return [p for p in shipped_scenarios() if load_scenario(p).design is not None]
+
+
+def machine_loop_seconds() -> float:
+    """The median of 3 runs of a fixed pure-Python loop: the speed of this machine."""
+    def loop() -> int:
+        total = 0
+        for i in range(10_000_000):
+            total += i
+        return total
+
+    return statistics.median(timed(loop)[0] for _ in range(3))
 
 
 def timed(function):
@@ -78,11 +96,13 @@ def bench_scenario(path: Path, repeats: int, pointwise: bool, cache: Path) -> No
     scenario = load_scenario(path)
     plant_fmu_path(scenario)  # built before timing
     design_scenario(scenario, cache=False)  # compiles the probing loop once, warms imports
-    new, old, cached = [], [], []
+    new, old, cached, share = [], [], [], []
     reports = {}
     for _ in range(repeats):  # interleaved
+        in_fmu = loop_seconds()
         seconds, reports["batched"] = timed(lambda: design_scenario(scenario, cache=False))
         new.append(seconds)
+        share.append((loop_seconds() - in_fmu) / seconds)
         if pointwise:
             seconds, reports["pointwise"] = timed(
                 lambda: design_scenario(scenario, probing="pointwise"))
@@ -90,6 +110,7 @@ def bench_scenario(path: Path, repeats: int, pointwise: bool, cache: Path) -> No
         seconds, _ = timed(lambda: design_scenario(scenario))  # the cache holds the probes
         cached.append(seconds)
     print(f"design_{name}_seconds {statistics.median(new):.3f}")
+    print(f"design_{name}_fmu_share {statistics.median(share):.2f}")
     if pointwise:
         print(f"design_{name}_pointwise_seconds {statistics.median(old):.3f}")
         print(f"design_{name}_speedup {statistics.median(old) / statistics.median(new):.2f}")
@@ -131,12 +152,14 @@ def main(argv: list[str] | None = None) -> int:
         wanted = set(args.scenarios.split(","))
         paths = [p for p in paths if p.stem in wanted]
     print(f"cores {os.cpu_count()}, repeats {args.repeats}", flush=True)
+    print(f"machine_loop_seconds {machine_loop_seconds():.2f}", flush=True)
     with tempfile.TemporaryDirectory() as folder:  # a probe cache of this run only
         probe_cache.cache_folder = lambda: Path(folder)
         for path in paths:
             bench_scenario(path, args.repeats, not args.skip_pointwise, Path(folder))
     if args.reproduce:
         bench_reproduce()
+    print(f"machine_loop_seconds {machine_loop_seconds():.2f}", flush=True)
     return 0
 
 

@@ -4,11 +4,14 @@ FMI versions."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
 from fmi_pd.fmi import (PointProbe, derivative_names, initialize, load_binary, open_fmu,
                         probe_supports)
+from fmi_pd.fmi.probe import loop_seconds
 
 G0 = 5.0
 
@@ -78,3 +81,17 @@ def test_refuses_points_that_are_not_finite(agv):
 def test_only_scalar_reals(agv):
     binary, _ = agv
     assert not probe_supports(binary, ("no such variable",))
+
+
+def test_the_time_in_the_loop_is_counted_and_is_part_of_the_call(agv):
+    """`loop_seconds` (the benchmark's FMU share of a design) grows by the C call's time:
+    more than nothing, less than the whole evaluate() around it."""
+    binary, instance = agv
+    probe = PointProbe(instance, parameters=("M", "K"), inputs=("u", "d"))
+    x, p, ud = _points()
+    before = loop_seconds()
+    start = time.perf_counter()
+    probe.evaluate(states=np.repeat(x, 200, axis=0), parameters=np.repeat(p, 200, axis=0),
+                   inputs=np.repeat(ud, 200, axis=0), derivatives=True)
+    wall = time.perf_counter() - start
+    assert 0.0 < loop_seconds() - before < wall

@@ -29,6 +29,7 @@ Example
 from __future__ import annotations
 
 import ctypes
+import time
 from ctypes import POINTER, Structure, c_double, c_int, c_size_t, c_uint, c_void_p
 from dataclasses import dataclass
 from functools import lru_cache
@@ -41,7 +42,7 @@ from fmi_pd.compiler import compiled_library
 from fmi_pd.fmi.binding import FMUBinaryBase, FMUInstanceBase, TerminateRequested
 from fmi_pd.fmi.description import find_element
 
-__all__ = ["PointProbe", "Evaluation", "probe_supports"]
+__all__ = ["PointProbe", "Evaluation", "probe_supports", "loop_seconds"]
 
 #: The FMI functions of the loop, by role, for each major version (None: not in it).
 _NAMES = {
@@ -61,6 +62,14 @@ _NAMES = {
 _CALL_ROLE = {1: 0, 2: 1, 3: 3, 4: 4, 5: 5, 6: 6, 7: 7, 8: 8, 9: 1, 10: 9, 11: 10, 12: 2,
               13: 11}
 _TERMINATED = -1
+
+_loop_time = [0.0]  # seconds in the C loop, all the probes of this process
+
+
+def loop_seconds() -> float:
+    """Seconds this process has spent in the probing loop's C calls, every probe together:
+    the FMU's own time in a design, the rest of which is the Python around it (benchmarks)."""
+    return _loop_time[0]
 
 
 class _Functions(Structure):
@@ -261,7 +270,9 @@ class PointProbe:
             dx=pointer(dx), n_out=len(outputs), vr_out=ctypes.addressof(self._vr(outputs)),
             y=pointer(y), n_jacobians=len(blocks), jacobians=ctypes.addressof(table),
             column=column.ctypes.data)
+        start = time.perf_counter()
         call = _loop()[1](ctypes.byref(self._functions), ctypes.byref(probe))
+        _loop_time[0] += time.perf_counter() - start
         self.calls += 1
         self.points += n
         if call:
