@@ -225,11 +225,14 @@ def dask_executor(scheduler: str | None, workers: int) -> Iterator[DaskExecutor]
             return
         with tempfile.TemporaryDirectory(prefix="fmi-pd-dask-") as scratch, \
                 dask.config.set({"temporary-directory": scratch}):  # scheduler's, workers'
+            # Only critical logs of the scheduler and its workers: a point's failure is ours to
+            # report (its verdict says it), and at a Ctrl-C on a loaded machine a worker's last
+            # heartbeat to the closing scheduler fails and logged an ERROR traceback
             with _sigint_ignored():  # inherited by the worker processes: Ctrl-C is ours
                 cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1,
                                        processes=True, host="127.0.0.1",
                                        dashboard_address="127.0.0.1:0",
-                                       silence_logs=logging.ERROR)
+                                       silence_logs=logging.CRITICAL)
             with cluster, Client(cluster) as client:
                 try:
                     yield DaskExecutor(client)
