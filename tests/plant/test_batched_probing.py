@@ -182,4 +182,4 @@ def test_each_distinct_point_is_computed_once_and_rows_come_back_in_order(n):
     got = _once_per_point(keys, compute)
     np.testing.assert_array_equal(got, keys * 10.0 + np.signbit(keys))
     distinct = {row.tobytes() for row in keys}
-    assert len(asked) == (n if len(distinct) == n else len(distinct))
+    assert len(asked) == len(distinct)

@@ -154,21 +154,21 @@ class BesselFilteredReference(Reference):
         self._lam, self._V = np.linalg.eig(self.A)
         self._Vinv = np.linalg.inv(self._V)
         # Slopes of the input on each segment; the last segment holds the last value.
-        self._slopes = np.vstack(
+        slopes = np.vstack(
             [np.diff(values, axis=0) / np.diff(times)[:, None], np.zeros((1, self.m))]
         )
         f2_f1 = self.coefficients[1] / self.coefficients[0]
         zero = np.zeros(self.m)
         # alpha_k, beta_k of each segment (the particular solution), (K, 3, m)
         self._alpha = np.stack([np.stack([u - f2_f1 * s, s, zero])
-                                for u, s in zip(values, self._slopes)])
-        self._beta = np.stack([np.stack([s, zero, zero]) for s in self._slopes])
-        states = [np.asarray(state0, dtype=float)]
+                                for u, s in zip(values, slopes)])
+        self._beta = np.stack([np.stack([s, zero, zero]) for s in slopes])
+        # zeta_k - alpha_k at each breakpoint, (K, 3, m): zeta_k the filter state there
+        free = [np.asarray(state0, dtype=float) - self._alpha[0]]
         for k in range(len(times) - 1):
             tau = np.array([times[k + 1] - times[k]])
-            states.append(self._segment(k, states[k] - self._alpha[k], tau)[0])
-        self._states = np.stack(states)  # (K, 3, m) filter states at the breakpoints
-        self._free = self._states - self._alpha  # zeta_k - alpha_k, (K, 3, m)
+            free.append(self._segment(k, free[k], tau)[0] - self._alpha[k + 1])
+        self._free = np.stack(free)
 
     def _segment(self, k: int, free: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Filter state ``(N, 3, m)`` at ``tau`` after breakpoint ``k``, where the state less
