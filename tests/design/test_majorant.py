@@ -207,3 +207,42 @@ def test_theorem1_needs_a_gain_that_meets_eq2():
     bad = check_positivity(PLANT77, np.array([[2.0]]), region)
     with pytest.raises(PositivityError, match=r"^G: .*margin -0\.666667"):
         theorem1_majorant(10.0, lambda r: 1 + r, [0.0, 1.0], positivity=bad)
+
+
+def test_both_equilibria_are_refined_together_from_a_coarse_grid():
+    """From a grid of 4 points, the refinement finds the roots of k rho^2 - a rho + gamma:
+    each pass is one call of ``evaluate`` holding points inside both brackets."""
+    from dataclasses import replace
+
+    a, k, gamma = 5.0, 0.5, 2.0
+    curve = theorem1_majorant(a, lambda r: gamma + k * r**2, [0.0, 4.0, 8.0, 12.0])
+    calls = []
+
+    def counted(r):
+        calls.append(np.array(r))
+        return curve.evaluate(r)
+
+    b = tracking_bounds(replace(curve, evaluate=counted))
+    disc = np.sqrt(a * a - 4 * k * gamma)
+    assert b.rho1 == pytest.approx((a - disc) / (2 * k), rel=1e-9)
+    assert b.rho2 == pytest.approx((a + disc) / (2 * k), rel=1e-9)
+    assert np.any((calls[0] > 0) & (calls[0] < 4)) and np.any((calls[0] > 8) & (calls[0] < 12))
+    assert all(np.all(np.diff(r) > 0) for r in calls)
+    assert len(calls) <= 15  # a ninth of the bracket per pass, then the secant converges
+
+
+@pytest.mark.parametrize("rows", [32768, 128])  # all rho in one batch; two rho per batch
+def test_the_samples_at_many_rho_in_one_batch_are_those_at_each_rho_alone(rows, monkeypatch):
+    """:meth:`_Sampler.sampled` stacks every rho on the batch axis: the same optimised
+    directions and values as one rho at a time."""
+    monkeypatch.setattr("fmi_pd.design.majorant._BATCH_ROWS", rows)
+    sampler = _Sampler(PLANT77, G, REF36, 5.0, (0.0, TF), None, 0.0, 64, 0)
+    rho = np.array([0.0, 0.3, 1.0, 2.5])
+    vals, pts = sampler.sampled(rho, "eq51", keep=64)
+    for i, r in enumerate(rho):
+        alone_vals, alone_pts = sampler.best_directions(float(r), sampler.samples,
+                                                        sampler.sample_ref)
+        order = np.argsort(alone_vals)[::-1]
+        alone_vals, alone_pts = alone_vals[order], alone_pts[order]
+        np.testing.assert_allclose(vals[i], alone_vals, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(pts[i], alone_pts, rtol=1e-12, atol=1e-12)

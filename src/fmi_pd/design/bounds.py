@@ -32,7 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import integrate, optimize
+from scipy import integrate
 
 from fmi_pd.design.majorant import MajorantCurve, check_a
 from fmi_pd.errors import InputError
@@ -87,17 +87,20 @@ class TrackingBounds:
         }
 
 
+#: Interior points of each bracket per refinement pass, and the most passes.
+_SUBDIVISIONS, _MAX_PASSES = 8, 40
+
+
 def _crossings(curve: MajorantCurve, refine: bool) -> tuple[float, float]:
     rho, chi = curve.rho, curve.chi
+    brackets = []  # (i, j, rising): chi changes sign between grid points i and j
     if chi[0] <= 0:
-        if rho[0] == 0.0:
-            first = 0  # chi(0) <= 0: no forcing, rho1 = 0
-            rho1 = 0.0
-        else:
+        if rho[0] != 0.0:
             raise InputError(
                 f"rho: chi({rho[0]:.6g}) = {chi[0]:.6g} <= 0 at the start of the grid; "
                 "start it at 0 to locate rho1"
             )
+        first = 0  # chi(0) <= 0: no forcing, rho1 = 0
     else:
         neg = np.flatnonzero(chi <= 0)
         if neg.size == 0:
@@ -107,25 +110,69 @@ def _crossings(curve: MajorantCurve, refine: bool) -> tuple[float, float]:
                 "or the grid too short"
             )
         first = int(neg[0])
-        rho1 = _root(curve, first - 1, first, refine)
+        brackets.append((first - 1, first, False))
     pos = np.flatnonzero(chi[first:] > 0)
-    if pos.size == 0:
-        return rho1, np.inf
-    k = first + int(pos[0])
-    return rho1, _root(curve, k - 1, k, refine)
+    if pos.size:
+        k = first + int(pos[0])
+        brackets.append((k - 1, k, True))
+    roots = _roots(curve, brackets, refine)
+    rho1 = 0.0 if chi[0] <= 0 else roots.pop(0)
+    return rho1, roots[0] if roots else np.inf
 
 
-def _root(curve: MajorantCurve, i: int, j: int, refine: bool) -> float:
-    """Zero of ``chi`` between grid points ``i`` and ``j`` (sign change)."""
-    r0, r1, c0, c1 = curve.rho[i], curve.rho[j], curve.chi[i], curve.chi[j]
-    guess = float(r0 - c0 * (r1 - r0) / (c1 - c0))
+def _roots(curve: MajorantCurve, brackets: list, refine: bool) -> list[float]:
+    """Zeros of ``chi`` in grid brackets ``(i, j, rising)``, all refined together.
+
+    Without refinement (or ``curve.evaluate``), the linear interpolation on the grid. With
+    it, each pass evaluates ``_SUBDIVISIONS`` points inside every bracket in one call of
+    ``curve.evaluate`` (one batched search), keeps the first sub-interval where ``chi``
+    changes sign the same way, and interpolates in it, until two passes agree to
+    ``curve.resolution`` (relative). After the first pass the points are spread over twice
+    the last move of the estimate around it (:func:`_inside`), when that is narrower than
+    the bracket: the bracket still holds the sign change, and shrinks faster.
+    """
+    rho, chi = curve.rho, curve.chi
+    lo = [[rho[i], chi[i]] for i, _, _ in brackets]
+    hi = [[rho[j], chi[j]] for _, j, _ in brackets]
+    rising = [up for _, _, up in brackets]
+
+    def guess(n: int) -> float:
+        (r0, c0), (r1, c1) = lo[n], hi[n]
+        return float(r0 - c0 * (r1 - r0) / (c1 - c0))
+
+    roots = [guess(n) for n in range(len(brackets))]
     if not refine or curve.evaluate is None:
-        return guess
-    try:
-        return float(optimize.brentq(curve.evaluate, r0, r1, xtol=1e-10 * max(r1, 1e-12),
-                                     rtol=1e-8, maxiter=60))
-    except ValueError:  # the re-evaluated chi does not change sign: keep the interpolation
-        return guess
+        return roots
+    active, moved = list(range(len(brackets))), [np.inf] * len(brackets)
+    for _ in range(_MAX_PASSES):
+        if not active:
+            break
+        inner = [_inside(lo[n][0], hi[n][0], roots[n], 2.0 * moved[n]) for n in active]
+        values = np.asarray(curve.evaluate(np.concatenate(inner)), float)
+        values = np.split(values, np.cumsum([len(r) for r in inner])[:-1])
+        still = []
+        for n, r, c in zip(active, inner, values):
+            rs = np.concatenate([[lo[n][0]], r, [hi[n][0]]])
+            cs = np.concatenate([[lo[n][1]], c, [hi[n][1]]])
+            k = int(np.argmax(cs > 0 if rising[n] else cs <= 0))  # the end always qualifies
+            lo[n], hi[n] = [rs[k - 1], cs[k - 1]], [rs[k], cs[k]]
+            new = guess(n)
+            moved[n] = abs(new - roots[n])
+            if moved[n] > curve.resolution * abs(new) and rs[k] > rs[k - 1] * (1 + 1e-15):
+                still.append(n)
+            roots[n] = new
+        active = still
+    return roots
+
+
+def _inside(r0: float, r1: float, guess: float, width: float) -> np.ndarray:
+    """``_SUBDIVISIONS`` points strictly inside ``(r0, r1)``: evenly over it, or over
+    ``guess +- width`` when that is narrower."""
+    if not 2.0 * width < r1 - r0:
+        return np.linspace(r0, r1, _SUBDIVISIONS + 2)[1:-1]
+    points = np.linspace(guess - width, guess + width, _SUBDIVISIONS)
+    points = np.unique(points[(points > r0) & (points < r1)])
+    return points if points.size else np.linspace(r0, r1, _SUBDIVISIONS + 2)[1:-1]
 
 
 def settling_times(
@@ -172,8 +219,9 @@ def tracking_bounds(
         Initial ``||x0||_P`` for ``t50`` and ``t5``; ``rho2^-`` (``rho2`` less 0.1 % of
         ``rho2 - rho1``) by default, or the end of the grid when ``rho2`` lies beyond it.
     refine : bool
-        Locate the zeros of ``chi`` by Brent's method on ``curve.evaluate`` (when available)
-        instead of linear interpolation on the grid.
+        Locate the zeros of ``chi`` on ``curve.evaluate`` (when available), on ever finer
+        grids inside the grid's brackets, to ``curve.resolution``, instead of by linear
+        interpolation on the grid.
 
     Raises
     ------

@@ -69,6 +69,14 @@ __all__ = [
 #: ``u_c(t, y, dy, ref) -> (N, r)`` for ``N`` points: the compensation signal of eq. 18.
 Compensation = Callable[[np.ndarray, np.ndarray, np.ndarray, ReferenceSample], np.ndarray]
 
+#: Relative precision to which the zeros of a searched eq. 51 curve are refined. The search
+#: is a sampled maximum: run again from other starts (another bracket, another batch), the
+#: Application 3 equilibria moved by about 1e-3, so finer refinement only follows its noise.
+SEARCH_RESOLUTION = 1e-4
+
+#: Points of one batched evaluation of the samples over several ``rho`` (memory bound).
+_BATCH_ROWS = 32768
+
 
 def check_a(a: float) -> float:
     """``a`` as a float; a one-line :class:`~fmi_pd.errors.InputError` unless ``a > 0``."""
@@ -107,7 +115,11 @@ class MajorantCurve:
     n_samples : int
         Random points per ``rho`` (0 for an analytic ``psi``).
     evaluate : callable or None
-        ``chi`` at any ``rho`` with the same samples (used to refine the equilibria).
+        ``chi`` at an increasing array of any ``rho``, with the same samples, in one call
+        (used to refine the equilibria).
+    resolution : float
+        Relative precision to which the equilibria are worth refining on ``evaluate``: the
+        resolution of the search behind ``chi`` (see :func:`majorant_curve`).
 
     Notes
     -----
@@ -123,7 +135,8 @@ class MajorantCurve:
     psi: np.ndarray
     method: Literal["theorem1", "eq51"]
     n_samples: int = 0
-    evaluate: Callable[[float], float] | None = field(default=None, repr=False)
+    evaluate: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
+    resolution: float = 1e-10
 
     def __call__(self, rho: float | np.ndarray) -> np.ndarray:
         """``chi`` interpolated (linearly) on the grid."""
@@ -175,7 +188,7 @@ def theorem1_majorant(
         raise InputError(f"psi: {values.size} values for {rho.size} rho points")
     if np.any(values < 0) or np.any(np.diff(values) < -1e-12 * (1 + np.abs(values[1:]))):
         raise InputError("psi: must be >= 0 and non-decreasing (class K_gamma_c, eq. 32)")
-    evaluate = (lambda r: float(-a * r + np.asarray(psi(np.array([r]))).reshape(-1)[0])) \
+    evaluate = (lambda r: -a * _grid(r) + np.asarray(psi(_grid(r)), float).reshape(-1)) \
         if callable(psi) else None
     return MajorantCurve(a, rho, -a * rho + values, values, "theorem1", 0, evaluate)
 
@@ -315,9 +328,9 @@ class _Sampler:
                 _matvec(np.swapaxes(H, 1, 2), z_hat), axis=1)
         return value
 
-    def best_directions(self, rho: float, z: np.ndarray, ref: ReferenceSample,
+    def best_directions(self, rho: np.ndarray, z: np.ndarray, ref: ReferenceSample,
                         iterations: int = 3) -> tuple[np.ndarray, np.ndarray]:
-        """Optimise the direction of every sample (eq. 51) with ``t, p, d`` held.
+        """Optimise the direction of every point ``z`` (eq. 51) at its ``rho``, ``t, p, d`` held.
 
         With ``H`` and ``w`` frozen at the current state, the integrand is a quadratic
         ``v^T Q v + b^T v`` of the unit direction ``v = (u_hat, z_hat)``, with
@@ -328,6 +341,8 @@ class _Sampler:
         """
         a, m = self.a, self.m
         eye = np.eye(m)
+        rho = _each(rho, len(z))
+        arho = (a * rho)[:, None, None]
         z = z.copy()
         z[:, : 2 * m] = 0.0
         z[:, m : 2 * m] = 1.0  # the state at the reference, any direction
@@ -341,8 +356,8 @@ class _Sampler:
                                                  1e-300)
                 w = w + 2 * a * _matvec(H, n)
             Q = np.zeros((len(z), 2 * m, 2 * m))
-            Q[:, :m, :m] = -a * rho * eye
-            Q[:, m:, m:] = a * rho * (eye - H - np.swapaxes(H, 1, 2))
+            Q[:, :m, :m] = -arho * eye
+            Q[:, m:, m:] = arho * (eye - H - np.swapaxes(H, 1, 2))
             b = np.concatenate([np.zeros_like(w), w], axis=1)
             z = z.copy()
             z[:, : 2 * m] = _sphere_maximizer(Q, b)
@@ -350,6 +365,35 @@ class _Sampler:
             better = val > best_val
             best_val[better], best_z[better] = val[better], z[better]
         return best_val, best_z
+
+    def sampled(self, rho: np.ndarray, kind: str, keep: int,
+                extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The ``keep`` best of every sample (its direction optimised for eq. 51, random for
+        ``||w||``) and every ``extra`` point at every ``rho``, best first: ``(values (R, keep),
+        points (R, keep, D))``. The rho are stacked on the batch axis, at most
+        ``_BATCH_ROWS`` points at a time, so that memory does not grow with ``R S``."""
+        S, D = self.samples.shape
+        per = max(1, _BATCH_ROWS // S)
+        keep = min(keep, S + (0 if extra is None else len(extra)))
+        vals, pts = np.empty((len(rho), keep)), np.empty((len(rho), keep, D))
+        for start in range(0, len(rho), per):
+            rows = rho[start : start + per]
+            n = len(rows)
+            z = np.tile(self.samples, (n, 1))
+            ref = ReferenceSample(*(np.tile(x, (n, 1)) for x in self.sample_ref))
+            if kind == "eq51":
+                v, z = self.best_directions(np.repeat(rows, S), z, ref)
+            else:
+                v = self.values(np.repeat(rows, S), z, kind, ref)
+            v, z = v.reshape(n, S), z.reshape(n, S, D)
+            if extra is not None:
+                more = self.values(np.repeat(rows, len(extra)), np.tile(extra, (n, 1)), kind)
+                v = np.hstack([v, more.reshape(n, len(extra))])
+                z = np.concatenate([z, np.broadcast_to(extra, (n, *extra.shape))], axis=1)
+            order = np.argsort(v, axis=1)[:, ::-1][:, :keep]
+            vals[start : start + per] = np.take_along_axis(v, order, axis=1)
+            pts[start : start + per] = np.take_along_axis(z, order[:, :, None], axis=1)
+        return vals, pts
 
     def refine(
         self, rho: np.ndarray, z0: np.ndarray, kind: str, scale: np.ndarray, maxiter: int
@@ -388,9 +432,11 @@ class _Sampler:
         """The maximum of the integrand at each ``rho`` of an increasing grid.
 
         1. At each ``rho``, every sample (its direction optimised by
-           :meth:`best_directions` for eq. 51, random for ``||w||``), plus the best point of
-           the previous ``rho``.
-        2. The ``n_refine`` best points of every ``rho`` refined together (:meth:`refine`).
+           :meth:`best_directions` for eq. 51, random for ``||w||``), all ``rho`` in one
+           batched evaluation (:meth:`sampled`); each best point is then carried to the
+           neighbouring ``rho`` while it improves them.
+        2. The ``n_refine`` best points of every ``rho`` (the first: its best after step 1)
+           refined together (:meth:`refine`).
         3. Each optimum tried at the neighbouring ``rho`` values (the maximiser moves
            continuously along the curve); improved points refined once more.
 
@@ -398,46 +444,46 @@ class _Sampler:
         where they were found.
         """
         n = len(rho)
-        best, z_best, starts = np.empty(n), [], []
-        previous = None
-        for k, r in enumerate(rho):
-            if kind == "eq51":
-                vals, pts = self.best_directions(float(r), self.samples, self.sample_ref)
-            else:
-                vals, pts = self.values(float(r), self.samples, kind, self.sample_ref), \
-                    self.samples
-            more = [x for x in (previous[None] if previous is not None else None, extra)
-                    if x is not None]
-            if more:
-                more = np.vstack(more)
-                vals = np.append(vals, self.values(float(r), more, kind))
-                pts = np.vstack([pts, more])
-            order = np.argsort(vals)[::-1]
-            best[k], previous = vals[order[0]], pts[order[0]]
-            z_best.append(previous)
-            starts.extend(pts[order[: max(0, n_refine)]])
-        z_best = np.array(z_best)
+        vals, pts = self.sampled(rho, kind, max(1, n_refine), extra)
+        best, z_best = vals[:, 0].copy(), pts[:, 0].copy()
+        self._neighbours(rho, best, z_best, kind, passes=n)
         if n_refine <= 0:
             return best, z_best
-        starts = np.array(starts)
-        rhos = np.repeat(rho, n_refine)
+        starts = pts.copy()
+        starts[:, 0] = z_best
+        starts = starts.reshape(-1, pts.shape[2])
+        rhos = np.repeat(rho, pts.shape[1])
         for _ in range(3):
             k = np.searchsorted(rho, rhos)
             vals, z = self.refine(rhos, starts, kind, 1.0 + np.abs(best[k]), maxiter)
             for kk, value, point in zip(k, vals, z):
                 if value > best[kk]:
                     best[kk], z_best[kk] = value, point
-            improved = np.zeros(n, bool)
+            improved = self._neighbours(rho, best, z_best, kind, passes=1)
+            if not improved.any():
+                break
+            starts, rhos = z_best[improved], rho[improved]
+        return best, z_best
+
+    def _neighbours(self, rho: np.ndarray, best: np.ndarray, z_best: np.ndarray, kind: str,
+                    passes: int) -> np.ndarray:
+        """Try each ``rho``'s best point at the neighbouring ``rho`` (the maximiser moves
+        continuously along the curve), in place, up to ``passes`` times or until none
+        improves; which ``rho`` improved."""
+        n = len(rho)
+        improved = np.zeros(n, bool)
+        for _ in range(passes):
+            now = np.zeros(n, bool)
             for shift in (-1, 1):
                 src = np.clip(np.arange(n) + shift, 0, n - 1)
                 vals = self.values(rho, z_best[src], kind)
                 better = vals > best + 1e-12 * (1.0 + np.abs(best))
                 best[better], z_best[better] = vals[better], z_best[src][better]
-                improved |= better
-            if not improved.any():
+                now |= better
+            improved |= now
+            if not now.any():
                 break
-            starts, rhos = z_best[improved], rho[improved]
-        return best, z_best
+        return improved
 
 
 def _t_range(tf: float, t0: float) -> tuple[float, float]:
@@ -497,14 +543,16 @@ def majorant_curve(
                        n_samples, seed)
     chi, points = sampler.curve(rho, "eq51", n_refine)
 
-    def evaluate(r: float) -> float:
-        """``chi(r)``, with the optima of the neighbouring grid points as extra candidates."""
-        k = int(np.clip(np.searchsorted(rho, r), 1, len(rho) - 1))
-        value = sampler.curve(np.array([float(r)]), "eq51", n_refine,
-                              extra=points[k - 1 : k + 1])[0][0]
-        return float(value)
+    def evaluate(r: np.ndarray) -> np.ndarray:
+        """``chi`` at the increasing ``r`` (one batched search), with the optima of the grid
+        points around them as extra candidates."""
+        r = _grid(r)
+        k = np.clip(np.searchsorted(rho, r), 1, len(rho) - 1)
+        near = np.unique(np.concatenate([k - 1, k]))
+        return sampler.curve(r, "eq51", n_refine, extra=points[near])[0]
 
-    return MajorantCurve(a, rho, chi, chi + a * rho, "eq51", int(n_samples), evaluate)
+    return MajorantCurve(a, rho, chi, chi + a * rho, "eq51", int(n_samples), evaluate,
+                         SEARCH_RESOLUTION)
 
 
 def sampled_psi(
