@@ -48,8 +48,8 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from scipy import optimize
 
+from fmi_pd.design.ascent import maximize_batched
 from fmi_pd.design.plant import Plant
 from fmi_pd.design.positivity import GainLike, PositivityResult, gain_many
 from fmi_pd.design.references import Reference, ReferenceSample
@@ -73,6 +73,13 @@ Compensation = Callable[[np.ndarray, np.ndarray, np.ndarray, ReferenceSample], n
 #: is a sampled maximum: run again from other starts (another bracket, another batch), the
 #: Application 3 equilibria moved by about 1e-3, so finer refinement only follows its noise.
 SEARCH_RESOLUTION = 1e-4
+
+#: Relative forward-difference step of the refinement's gradients. The integrand, computed
+#: from the FMU's F and f, carries a noise of 1e-7 to 1e-6 (relative, Application 3): from one
+#: point of ``app3_a3_a5``, difference quotients with steps of 1e-8 to 1e-6 disagree in sign
+#: and size, those of 1e-5 to 1e-3 agree. A step of 1e-7 made the gradients noise and the
+#: line searches fail; 1e-5 raised the refined chi at 49 of the 50 grid points.
+_GRADIENT_STEP = 1e-5
 
 #: Points of one batched evaluation of the samples over several ``rho`` (memory bound).
 _BATCH_ROWS = 32768
@@ -400,29 +407,19 @@ class _Sampler:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Locally maximise from the starts ``z0 (K, D)`` at ``rho (K,)``, all at once.
 
-        The ``K`` problems are independent, so maximising the sum of their objectives (each
-        divided by its ``scale``, so that they weigh alike) over the stacked variables is the
-        same as maximising each. scipy's L-BFGS-B does it; the gradient is block diagonal and
-        costs one batched evaluation of ``K (D + 1)`` points (forward differences, stepping
-        inwards at the bounds).
+        The ``K`` problems are independent: each has its own quasi-Newton step and stop
+        (:func:`~fmi_pd.design.ascent.maximize_batched`), and each step evaluates the
+        integrand of all the unfinished ones in one batched call (forward-difference
+        gradients, ``D + 1`` points a problem). Each objective is divided by its ``scale``,
+        so that the tolerances weigh them alike.
         """
-        K, D = z0.shape
-        eye = np.eye(D)
-        weight = np.tile(1.0 / scale, D + 1)
+        rho, scale = _each(rho, len(z0)), np.asarray(scale, float)
 
-        def objective(flat: np.ndarray) -> tuple[float, np.ndarray]:
-            z = flat.reshape(K, D)
-            h = 1e-7 * (1.0 + np.abs(z))
-            h = np.where(z + h > self.upper, -h, h)
-            pts = np.concatenate([z[None], z[None] + h[None] * eye[:, None, :]])  # (D+1, K, D)
-            vals = (self.values(np.tile(rho, D + 1), pts.reshape(-1, D), kind) * weight)
-            vals = vals.reshape(D + 1, K)
-            return -float(vals[0].sum()), -((vals[1:] - vals[0]).T / h).reshape(-1)
+        def value(z: np.ndarray, rows: np.ndarray) -> np.ndarray:
+            return self.values(rho[rows], z, kind) / scale[rows]
 
-        res = optimize.minimize(objective, z0.reshape(-1), jac=True, method="L-BFGS-B",
-                                bounds=list(zip(np.tile(self.lower, K), np.tile(self.upper, K))),
-                                options={"maxiter": maxiter})
-        z = np.clip(res.x.reshape(K, D), self.lower, self.upper)
+        z, _ = maximize_batched(value, z0, self.lower, self.upper, maxiter=maxiter,
+                                step=_GRADIENT_STEP)
         return self.values(rho, z, kind), z
 
     def curve(
