@@ -183,3 +183,29 @@ def test_each_distinct_point_is_computed_once_and_rows_come_back_in_order(n):
     np.testing.assert_array_equal(got, keys * 10.0 + np.signbit(keys))
     distinct = {row.tobytes() for row in keys}
     assert len(asked) == len(distinct)
+
+
+def test_the_jacobian_read_along_with_F_is_the_one_probed_on_its_own():
+    """The workspace robot's J, read in the probe of F and f at their states (``read_along``,
+    at each point's dy and p), against J probed on its own by a second Newton at dy = 0 and
+    the centre of the box: the same J(y), to the Newton's tolerance, with one Newton less."""
+    plant, _ = _plants("app3_a4")
+    alone, _ = _plants("app3_a4")
+    try:
+        plant.read_along = J_NAMES
+        y_box = [(0.88, 1.16), (0.23, 0.46), (-1.36, -1.0)]
+        t, y, dy, p = _points(plant, 80, y_box, [(-1, 1)] * 3, seed=5)
+        assert plant.outputs_along(y, J_NAMES) is None  # nothing probed yet
+        plant.F_many(t, y, dy, p)
+        probed = plant.probed
+        along = plant.outputs_along(y, J_NAMES)
+        assert plant.probed == probed  # no second probe
+        n = len(y)
+        expected = alone.outputs_many(np.zeros(n), y, np.zeros((n, 3)),
+                                      np.tile(alone.box.center, (n, 1)), J_NAMES)
+        np.testing.assert_allclose(along, expected, rtol=1e-9, atol=1e-9)
+        assert plant.outputs_along(y[::-1].copy(), J_NAMES) is None  # other points
+        assert plant.outputs_along(y, J_NAMES[:3]) is None  # other variables
+    finally:
+        plant.close()
+        alone.close()

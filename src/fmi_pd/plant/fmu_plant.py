@@ -259,6 +259,9 @@ class FMUPlant(Plant):
         self.memo: ProbeMemo | None = None
         #: The points evaluated on the FMU so far (not those the memo answered).
         self.probed = 0
+        #: Variables read in every batched probe of F and f, at its states (the Jacobian of a
+        #: ``g J^T`` gain): :meth:`outputs_along` gives them without a second probe.
+        self.read_along: tuple[str, ...] = ()
 
     def _take_points(self, at_states: bool, variables: tuple[str, ...]) -> None:
         """How points are set: at the states or the outputs; which parameters follow ``p``."""
@@ -690,23 +693,45 @@ class FMUPlant(Plant):
     # probe gives both, so the last batch is kept.
     def _batch(self, t, y, dy, d, p) -> tuple[np.ndarray, np.ndarray]:
         t, y, dy, d, p = _points(len(t), t, y, dy, d, p)
-        key = (t.tobytes(), y.tobytes(), dy.tobytes(), p.tobytes(), d.tobytes())
+        along = self.read_along if self.probing == "batched" else ()
+        key = (y.tobytes(), t.tobytes(), dy.tobytes(), p.tobytes(), d.tobytes(), along)
         if self._last is not None and self._last[0] == key:
-            return self._last[1]
+            return self._last[1][:2]
         m, r = self.m, self.r
 
         def compute(rows: np.ndarray) -> np.ndarray:
             if self.probing == "batched":
-                F, f, _ = self._probe_many(t[rows], y[rows], dy[rows], d[rows], p[rows])
+                F, f, out = self._probe_many(t[rows], y[rows], dy[rows], d[rows], p[rows],
+                                             along)
             else:
                 F, f = self._pointwise(t[rows], y[rows], dy[rows], d[rows], p[rows])
-            return np.concatenate([F.reshape(len(rows), m * r), f], axis=1)
+                out = np.zeros((len(rows), 0))
+            return np.concatenate([F.reshape(len(rows), m * r), f, out], axis=1)
 
-        values = self._remembered("F f", np.concatenate([t[:, None], y, dy, d, p], axis=1),
-                                  m * r + m, compute)
-        result = (values[:, : m * r].reshape(-1, m, r), values[:, m * r:])
+        kind = "F f" + "".join(f" {name}" for name in along)
+        values = self._remembered(kind, np.concatenate([t[:, None], y, dy, d, p], axis=1),
+                                  m * r + m + len(along), compute)
+        result = (values[:, : m * r].reshape(-1, m, r), values[:, m * r : m * r + m],
+                  values[:, m * r + m :])
         self._last = (key, result)
-        return result
+        return result[:2]
+
+    def outputs_along(self, y: np.ndarray, names: Sequence[str]) -> np.ndarray | None:
+        """The :attr:`read_along` variables `names` read by the last probe of F and f, if
+        its points had these `y` (else None), shape ``(n, len(names))``.
+
+        They are read at that probe's states, parameters and disturbances: for a Jacobian
+        ``J(y)`` of the configuration, the same as at any other point with these ``y``, and
+        what the simulated law reads from the plant. It spares the Newton from ``y`` to the
+        states that a separate :meth:`outputs_many` would run again.
+        """
+        names = tuple(names)
+        if self._last is None or not names or names != self._last[0][5]:
+            return None
+        y = np.ascontiguousarray(y, dtype=float)
+        if y.tobytes() != self._last[0][0]:
+            return None
+        return self._last[1][2]
 
     def _pointwise(self, t, y, dy, d, p) -> tuple[np.ndarray, np.ndarray]:
         """``(F, f)`` point by point (the reference of the batched probing)."""

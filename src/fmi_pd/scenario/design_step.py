@@ -310,10 +310,15 @@ def _form(spec: DesignSpec, plant: FMUPlant, scenario: Scenario):
         raise InputError(f"{scenario.path} [design] form {spec.form!r}: needs [plant] jacobian")
     center = plant.box.center
 
+    plant.read_along = tuple(names)  # J read in the probes of F (see outputs_along)
+
     def J_many(y: np.ndarray) -> np.ndarray:  # at states: y is the first half of the states
         n = len(y)
-        return plant.outputs_many(np.zeros(n), y, np.zeros((n, m)), np.tile(center, (n, 1)),
-                                  names).reshape(n, m, m)
+        values = plant.outputs_along(y, names)
+        if values is None:  # not the points of the last F: probed at y, dy = 0, p centred
+            values = plant.outputs_many(np.zeros(n), y, np.zeros((n, m)),
+                                        np.tile(center, (n, 1)), names)
+        return values.reshape(n, m, m)
 
     return (jacobian_transpose_form if spec.form == "jacobian_transpose"
             else jacobian_inverse_form)(J_many=J_many)
