@@ -15,8 +15,11 @@ the upper bound, as for L-BFGS-B before):
 2. the direction is ``H g`` on them (``H``: BFGS inverse Hessian of ``-f``, started at the
    identity and rescaled by ``s^T y / y^T y`` at the first update), or ``g`` when that is no
    ascent direction;
-3. a backtracking (Armijo) line search along the projected path ``clip(x + alpha p)``, each
-   failed step cut to the maximum of the quadratic through ``f(0)``, ``f'(0)``, ``f(alpha)``;
+3. a line search along the projected path ``clip(x + alpha p)`` in three stages of steps
+   (longer and shorter than the first, then ever shorter ones), each stage one call for every
+   problem still searching: the best step that meets Armijo's condition is taken (a call
+   costs as much as many points: on the joint-space robot of Application 3, 0.75 ms for one
+   point, 2.2 ms for 64, so several steps at once cost less than one after another);
 4. BFGS update of ``H`` when the curvature ``y^T s`` is positive; when the line search along
    ``H g`` finds no increase, ``H`` is reset and the next step goes along ``g``.
 
@@ -43,10 +46,11 @@ import numpy as np
 
 __all__ = ["maximize_batched"]
 
-#: Step reductions before a line search gives up (the problem is then done).
-_MAX_BACKTRACKS = 10
-#: Doublings of a whole first step while they increase the function further.
-_MAX_EXPANSIONS = 4
+#: The stages of a line search, steps in units of the first: each stage's steps are tried
+#: in one call (all problems together), the best that meets Armijo is kept; a problem goes to
+#: the next stage only when none does, and is done when the last stage fails.
+_STAGES = (np.array([4.0, 2.0, 1.0, 0.5, 0.25]), np.array([0.1, 0.03, 0.01]),
+           np.array([3e-3, 1e-3, 3e-4, 1e-4]))
 _ARMIJO = 1e-4
 
 
@@ -116,39 +120,27 @@ def maximize_batched(
         fresh[active[~uphill]] = True
         alpha = np.where(fresh[active], np.minimum(1.0, 1.0 / np.maximum(
             np.linalg.norm(p, axis=1), 1e-300)), 1.0)
-        # line search, all problems' trial points in one call; each failed step is cut to
-        # the maximum of the quadratic through f(0), f'(0) and f(alpha), within [0.1, 0.5]
+        # line search in stages, each one call for all the problems still searching: the
+        # best of a stage's steps that meets Armijo is taken, else the next, shorter stage
         x_new, f_new = xa.copy(), fa.copy()
         accepted = np.zeros(len(active), bool)
         pending = np.flatnonzero(keep)
-        first_try = np.zeros(len(active), bool)
-        for attempt in range(_MAX_BACKTRACKS):
+        for stage in _STAGES:
             if not pending.size:
                 break
-            trial = np.clip(xa[pending] + alpha[pending, None] * p[pending], lower, upper)
-            ft = value(trial, active[pending])
-            slope = np.einsum("ki,ki->k", ga[pending], trial - xa[pending])
-            ok = (ft >= fa[pending] + _ARMIJO * slope) & (ft > fa[pending])
-            done = pending[ok]
-            x_new[done], f_new[done], accepted[done] = trial[ok], ft[ok], True
-            first_try[done] = attempt == 0
-            bend = slope - (ft - fa[pending])  # > 0 where f falls short of its tangent
-            cut = np.where(bend[~ok] > 0, 0.5 * slope[~ok] / np.maximum(bend[~ok], 1e-300),
-                           0.5)
-            pending = pending[~ok]
-            alpha[pending] *= np.clip(np.nan_to_num(cut, nan=0.5), 0.1, 0.5)
-        # a first step that was taken whole: longer ones while they increase f further
-        grow = np.flatnonzero(accepted & first_try) if _MAX_EXPANSIONS else np.zeros(0, int)
-        for _ in range(_MAX_EXPANSIONS):
-            if not grow.size:
-                break
-            alpha[grow] *= 2.0
-            trial = np.clip(xa[grow] + alpha[grow, None] * p[grow], lower, upper)
-            ft = value(trial, active[grow])
-            ok = ft > f_new[grow]
-            better = grow[ok]
-            x_new[better], f_new[better] = trial[ok], ft[ok]
-            grow = better
+            n, S = pending.size, stage.size
+            steps = alpha[pending, None] * stage  # (n, S)
+            trial = np.clip(xa[pending, None, :] + steps[:, :, None] * p[pending, None, :],
+                            lower, upper)
+            ft = value(trial.reshape(-1, D), np.repeat(active[pending], S)).reshape(n, S)
+            slope = np.einsum("ki,kji->kj", ga[pending], trial - xa[pending, None, :])
+            ok = (ft >= fa[pending, None] + _ARMIJO * slope) & (ft > fa[pending, None])
+            best = np.argmax(np.where(ok, ft, -np.inf), axis=1)
+            found = ok[np.arange(n), best]
+            done = pending[found]
+            x_new[done], f_new[done] = trial[found, best[found]], ft[found, best[found]]
+            accepted[done] = True
+            pending = pending[~found]
         # a quasi-Newton direction that failed: once more along the gradient, H reset
         retry = active[keep & ~accepted & ~fresh[active]]
         H[retry], fresh[retry] = eye, True
