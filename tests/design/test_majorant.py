@@ -246,3 +246,32 @@ def test_the_samples_at_many_rho_in_one_batch_are_those_at_each_rho_alone(rows, 
         alone_vals, alone_pts = alone_vals[order], alone_pts[order]
         np.testing.assert_allclose(vals[i], alone_vals, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(pts[i], alone_pts, rtol=1e-12, atol=1e-12)
+
+
+def test_the_sphere_maximizer_is_the_global_maximum_on_the_unit_sphere():
+    """Against the maximum over 200,000 random unit vectors and the optimality conditions
+    ``(mu I - Q) v = b / 2``, ``mu >= lambda_max(Q)``; with the hard case (``b`` orthogonal to
+    the top eigenvector) and ``Q = 0``."""
+    from fmi_pd.design.majorant import _sphere_maximizer
+
+    rng = np.random.default_rng(4)
+    n = 6
+    A = rng.standard_normal((40, n, n))
+    Q = A + np.swapaxes(A, 1, 2)
+    b = rng.standard_normal((40, n)) * rng.choice([1e-3, 1.0, 30.0], (40, 1))
+    lam, U = np.linalg.eigh(Q[0])
+    b[0] = U[:, :-1] @ rng.standard_normal(n - 1) * 0.1  # hard case: no component on the top
+    Q[1], b[1] = 0.0, rng.standard_normal(n)
+    v = _sphere_maximizer(Q, b)
+    np.testing.assert_allclose(np.linalg.norm(v, axis=1), 1.0, rtol=1e-14)
+    value = np.einsum("ki,kij,kj->k", v, Q, v) + np.einsum("ki,ki->k", b, v)
+    w = rng.standard_normal((200_000, n))
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    for k in range(len(Q)):
+        sampled = np.max(np.einsum("ki,ij,kj->k", w, Q[k], w) + w @ b[k])
+        assert value[k] >= sampled - 1e-9 * (1 + abs(sampled))
+        if k == 0:
+            continue  # the hard case: (mu I - Q) is singular
+        mu = v[k] @ (Q[k] @ v[k]) + b[k] @ v[k] / 2  # v^T (mu I - Q) v = b^T v / 2
+        np.testing.assert_allclose(mu * v[k] - Q[k] @ v[k], b[k] / 2, atol=1e-9 * (1 + abs(mu)))
+        assert mu >= np.linalg.eigvalsh(Q[k])[-1] - 1e-9
