@@ -99,3 +99,13 @@ def test_workspace_pd_with_jacobian_transpose_and_gravity_compensation():
     result = loop.run(3.0)
     error = np.abs([result[f"pd.e{i}"] for i in (1, 2, 3)])
     assert error[:, 0].max() == pytest.approx(0.05) and error[:, -1].max() < 1e-3
+
+
+@pytest.mark.parametrize("m", [1, 3, 9, 10, 31])
+def test_the_jacobian_input_names_are_distinct_for_every_m(m):
+    """``J{i}{j}`` up to m = 9; from 10 on ``J{i}_{j}`` (``J1`` + ``11`` = ``J11`` + ``1``)."""
+    from fmi_pd.blocks.pd import jacobian_names
+
+    names = jacobian_names(m)
+    assert len(names) == len(set(names)) == m * m
+    assert names[:2] == (["J11", "J12"] if m < 10 else ["J1_1", "J1_2"])[: len(names[:2])]

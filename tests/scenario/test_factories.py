@@ -96,6 +96,9 @@ def _with(block: str, /, **keys) -> dict:
     (_with("PDLaw", sample_time=0), r"\[blocks\.b\] sample_time: must be > 0, got 0"),
     (_with("PDLaw", G={"form": "jacobian_transpose", "g": True}), r"\[blocks\.b\.G\] g: must be"),
     (_with("PDLaw", G={"form": "nope", "g": 1.0}), r"\[blocks\.b\.G\] form: must be one of"),
+    # its J comes in as m^2 inputs: m = 1000 would be a million ports (it once took minutes)
+    (_with("PDLaw", G={"form": "jacobian_transpose", "g": 1.0, "m": MAX_BLOCK_SIZE}),
+     r"\[blocks\.b\.G\] m: must be <= 31"),
     (_with("Sum", terms={"r": "x"}), r"terms: must be a table of name = a finite number"),
     (_with("Sum", terms=[1.0]), r"terms: must be a table of name = a finite number"),
     (_with("Sum", output=3), r"\[blocks\.b\] output: must be a string, got 3"),

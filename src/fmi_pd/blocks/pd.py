@@ -57,8 +57,11 @@ class GainSchedule(Protocol):
 
 
 def jacobian_names(m: int, name: str = "J") -> list[str]:
-    """``J11, J12, .., Jmm`` (row-major), the names of the FMUs' Jacobian outputs."""
-    return [f"{name}{i}{j}" for i in range(1, m + 1) for j in range(1, m + 1)]
+    """``J11, J12, .., Jmm`` (row-major), the names of the FMUs' Jacobian outputs; from
+    ``m = 10`` on ``J1_1, .., Jm_m`` (``J1`` + ``11`` and ``J11`` + ``1`` would both be
+    ``J111``)."""
+    sep = "_" if m >= 10 else ""
+    return [f"{name}{i}{sep}{j}" for i in range(1, m + 1) for j in range(1, m + 1)]
 
 
 class JacobianTransposeGain:

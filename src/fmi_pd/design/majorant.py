@@ -75,10 +75,11 @@ Compensation = Callable[[np.ndarray, np.ndarray, np.ndarray, ReferenceSample], n
 SEARCH_RESOLUTION = 1e-4
 
 #: Relative forward-difference step of the refinement's gradients. The integrand, computed
-#: from the FMU's F and f, carries a noise of 1e-7 to 1e-6 (relative, Application 3): from one
-#: point of ``app3_a3_a5``, difference quotients with steps of 1e-8 to 1e-6 disagree in sign
-#: and size, those of 1e-5 to 1e-3 agree. A step of 1e-7 made the gradients noise and the
-#: line searches fail; 1e-5 raised the refined chi at 49 of the 50 grid points.
+#: from the FMU's F and f, carries a noise of about 1e-6 (relative, Application 3): at one
+#: point of ``app3_a3_a5`` the difference quotients along t with steps of 1e-8, 1e-7, 1e-6,
+#: 1e-5 were -117, -7.8, -0.69, 0.016, and with 1e-4, 1e-3, 1e-2 were 0.142, 0.136, 0.134.
+#: Steps of 1e-7 made the gradients noise and the line searches fail; with 1e-5 (or 1e-4)
+#: the refinement of that design's grid found a higher chi at all its 50 rho.
 _GRADIENT_STEP = 1e-5
 
 #: Points of one batched evaluation of the samples over several ``rho`` (memory bound).

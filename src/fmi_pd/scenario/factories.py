@@ -293,7 +293,7 @@ def _gain(table: Table, G: Any, m: int):
         gain = Table(G, table.file, f"{table.name}.G")
         gain.allow({"form", "g", "m"})
         return kinds[gain.str("form", choices=kinds)](
-            gain.float("g"), m=gain.int("m", m, minimum=1, maximum=MAX_BLOCK_SIZE))
+            gain.float("g"), m=gain.int("m", m, minimum=1, maximum=MAX_JACOBIAN_SIZE))
     if isinstance(G, list) and G and not isinstance(G[0], list):
         return np.diag(np.asarray(G, dtype=float))
     return G
@@ -328,6 +328,8 @@ def _designed_pd(table: Table, kwargs: dict[str, Any], scenario: Scenario,
 
 #: The largest vector size (``m``, ``r``) of a block: more cannot be right.
 MAX_BLOCK_SIZE = 1000
+#: Largest m of a Jacobian gain: its J (m x m) comes in as m^2 inputs of the block.
+MAX_JACOBIAN_SIZE = math.isqrt(MAX_BLOCK_SIZE)
 _EXPRESSION = Callable[[float], float]  # given in a scenario as an expression of t
 _VECTOR, _MATRIX = Sequence[float], Sequence[Sequence[float]]
 _ARRAY = Union[float, _VECTOR, _MATRIX]  # a bare ``Sequence`` or an ``np.ndarray``

@@ -91,6 +91,7 @@ The AGV of Appendix A with the PD law of eq. 18 (``u = 3 (50 e + 10 de)``):
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass
 from typing import Callable, Iterable, Mapping, Sequence, Union
 
@@ -202,7 +203,7 @@ class Loop:
             for port in ports:
                 check_name(port, f"{kind} of block {name!r}")
             if len(set(ports)) != len(ports):
-                repeated = sorted({p for p in ports if list(ports).count(p) > 1})
+                repeated = sorted(p for p, n in Counter(ports).items() if n > 1)
                 raise InputError(f"block {name!r}: {kind} names repeat: {', '.join(repeated)}")
         self.blocks[name] = block
         return block
