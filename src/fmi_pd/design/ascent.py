@@ -122,7 +122,7 @@ def maximize_batched(
             np.linalg.norm(p, axis=1), 1e-300)), 1.0)
         # line search in stages, each one call for all the problems still searching: the
         # best of a stage's steps that meets Armijo is taken, else the next, shorter stage
-        x_new, f_new = xa.copy(), fa.copy()
+        x_new = xa.copy()
         accepted = np.zeros(len(active), bool)
         pending = np.flatnonzero(keep)
         for stage in _STAGES:
@@ -138,7 +138,7 @@ def maximize_batched(
             best = np.argmax(np.where(ok, ft, -np.inf), axis=1)
             found = ok[np.arange(n), best]
             done = pending[found]
-            x_new[done], f_new[done] = trial[found, best[found]], ft[found, best[found]]
+            x_new[done] = trial[found, best[found]]
             accepted[done] = True
             pending = pending[~found]
         # a quasi-Newton direction that failed: once more along the gradient, H reset
