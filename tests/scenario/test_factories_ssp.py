@@ -213,18 +213,50 @@ def test_an_ssp_archive_is_extracted_once_per_content(tmp_path, scenarios):
     assert build_loop(scenarios["ssp"]).blocks["edrive"].fmu != first
 
 
+def _boxed(scenario):
+    """The scenario, 0.3 s long, with the rotor inertia uncertain in [J/2, 2 J] and a check
+    of the tracking error (its value, max |e|, depends on J)."""
+    import dataclasses
+
+    from fmi_pd.scenario.format import Check
+
+    scenario = dataclasses.replace(scenario.with_parameters({}), stop_time=0.3,
+                                   checks=(Check("tracking", ("pd.e",), bound=10.0),))
+    return dataclasses.replace(scenario, plant=dataclasses.replace(
+        scenario.plant, uncertain={"edrive.inertia.J": (0.5 * EDRIVE_J, 2.0 * EDRIVE_J)}))
+
+
+@pytest.mark.parametrize("name", ["ssp", "folder"])
+def test_a_system_of_fmus_runs_the_points_of_its_box_in_one_lockstep_batch(scenarios, name):
+    """Each point's ``component.variable`` goes to that component's instance: the batch gives
+    every point the verdicts of its own single run. (A batch once refused them, as starts of
+    a block ``plant`` that an SSP plant does not have, and every point then ran alone.)"""
+    from fmi_pd.scenario.factories import point_starts
+    from fmi_pd.scenario.runs import box_points, run_batch
+
+    scenario = _boxed(scenarios[name])
+    points = box_points(scenario, samples=1, seed=3, sampler="sobol")
+    starts = point_starts(scenario, points)
+    assert set(starts) == {"emachine", "edrive", "stimuli"}
+    assert [s["inertia.J"] for s in starts["edrive"]] == [p["edrive.inertia.J"] for p in points]
+    assert starts["emachine"] == starts["stimuli"] == [{}] * len(points)
+    batch = run_batch(scenario, points)
+    for point, together in zip(points, batch):
+        alone = run_scenario(scenario.with_parameters(point))
+        assert together.error is None and alone.error is None
+        assert [(c.value, c.passed) for c in together.checks] == \
+            [(c.value, c.passed) for c in alone.checks]
+    assert len({c.value for r in batch for c in r.checks}) == len(points)  # J matters
+
+
 @pytest.mark.parametrize("name", ["ssp", "folder"])
 def test_a_system_of_fmus_is_checked_on_dask_as_in_this_process(tmp_path, scenarios, name):
     """The workers share no filesystem: the SSP travels as one archive (a folder packed into
     one), and the verdicts at every point of the box are those of this process."""
-    import dataclasses
-
     from fmi_pd.scenario.cluster import dask_executor
     from fmi_pd.scenario.runs import box_points, check_points
 
-    scenario = dataclasses.replace(scenarios[name].with_parameters({}), stop_time=0.3)
-    scenario = dataclasses.replace(scenario, plant=dataclasses.replace(
-        scenario.plant, uncertain={"edrive.inertia.J": (0.5 * EDRIVE_J, 2.0 * EDRIVE_J)}))
+    scenario = _boxed(scenarios[name])
     points = box_points(scenario, samples=2, seed=3, sampler="sobol")
     here = check_points(scenario, points, {}, batch_size=4, workers=1)
     with dask_executor(None, 2) as executor:
@@ -232,7 +264,7 @@ def test_a_system_of_fmus_is_checked_on_dask_as_in_this_process(tmp_path, scenar
     assert len(points) == 4
     assert [(r.parameters, r.error, [(c.value, c.passed) for c in r.checks]) for r in here] == \
         [(r.parameters, r.error, [(c.value, c.passed) for c in r.checks]) for r in remote]
-    assert all(r.error is None for r in here)
+    assert all(r.error is None and len(r.checks) == 1 for r in here)
     assert {r.parameters["edrive.inertia.J"] for r in here} > {0.5 * EDRIVE_J, 2.0 * EDRIVE_J}
 
 

@@ -96,7 +96,8 @@ from fmi_pd.sim import FMUBlock, Loop
 from fmi_pd.tables import Table
 
 __all__ = ["build_loop", "scenario_fmu", "fmu_blocks", "plant_fmu_path", "plant_fmus",
-           "plant_system", "plant_columns", "make_reference", "spec_gain", "MAX_BLOCK_SIZE"]
+           "plant_system", "plant_columns", "point_starts", "make_reference", "spec_gain",
+           "MAX_BLOCK_SIZE"]
 
 
 
@@ -581,6 +582,29 @@ def _add_system(loop: Loop, scenario: Scenario) -> dict[str, list[str]]:
             raise InputError(f"{system.source}: connection {start_port} -> {end_port}: {exc} "
                              f"(fmi-pd connects Real variables)") from None
     return {role: list(getattr(mapping, role)) for role in _ROLES}
+
+
+def point_starts(scenario: Scenario, points: Sequence[Mapping[str, float]]
+                 ) -> dict[str, list[dict[str, float]]]:
+    """The start values particular to each of `points` (plant parameter values), by the block
+    that takes them, for a lockstep batch (:meth:`~fmi_pd.sim.Loop.run_batch`): the block
+    ``plant``, or for a ``[plant] ssp`` each component, a ``component.variable`` going to
+    ``component``. A value of ``[plant] start`` wins, as in a single run."""
+    values = [{k: float(v) for k, v in p.items() if k not in scenario.plant_start}
+              for p in points]
+    if not scenario.plant.ssp:
+        return {"plant": values}
+    starts: dict[str, list[dict[str, float]]] = {
+        c.name: [{} for _ in points] for c in plant_system(scenario).components}
+    for i, point in enumerate(values):
+        for key, value in point.items():
+            component, _, variable = key.partition(".")
+            if component not in starts or not variable:
+                raise InputError(f"{scenario.plant.where} uncertain: {key!r} is not "
+                                 f"'component.variable' of the SSP "
+                                 f"(components: {', '.join(starts)})")
+            starts[component][i][variable] = value
+    return starts
 
 
 def _region_states(scenario: Scenario, md: Any) -> list[str]:

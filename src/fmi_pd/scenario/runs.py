@@ -48,6 +48,7 @@ from fmi_pd.scenario.factories import (
     plant_fmu_path,
     plant_fmus,
     plant_system,
+    point_starts,
 )
 from fmi_pd.scenario.format import DEFAULT_TIMEOUT, Scenario, load_scenario
 from fmi_pd.scenario.hypotheses import (
@@ -318,12 +319,6 @@ def run_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def _plant_start(scenario: Scenario, overrides: Mapping[str, float]) -> dict[str, float]:
-    """The plant's start values particular to one point: its parameter overrides (a start
-    value the scenario gives in ``[plant] start`` wins, as in a single run)."""
-    return {k: float(v) for k, v in overrides.items() if k not in scenario.plant_start}
-
-
 def run_batch(scenario: Scenario, points: Sequence[Mapping[str, float]],
               bounds: Mapping[str, float] | None = None,
               unbounded: str = "the scenario was not designed",
@@ -345,8 +340,7 @@ def run_batch(scenario: Scenario, points: Sequence[Mapping[str, float]],
         plan = terms.plan(scenario, loop)
         held = HypothesisMonitor(plan, names, points) if plan is not None else None
         columns, consume = _consumers([monitor] if held is None else [monitor, held])
-        starts = {"plant": [_plant_start(scenario, p) for p in points]}
-        run = loop.run_batch(scenario.stop_time, len(points), starts,
+        run = loop.run_batch(scenario.stop_time, len(points), point_starts(scenario, points),
                              columns=[names[i] for i in columns], consumer=consume)
     finally:
         loop.close()
