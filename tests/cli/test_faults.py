@@ -24,7 +24,8 @@ from lxml import etree
 
 from fmi_pd.cli import main
 from fmi_pd.sim import read_csv
-from helpers.processes import fmi_pd, no_process_left, run_processes, session_processes
+from helpers.processes import (fmi_pd, no_process_left, run_processes, session_processes,
+                               with_thread_named)
 from helpers.feature_fmus import build_pythonfmu
 from helpers.scenario_files import PD_CONNECT, faulty_scenario, write_scenario
 
@@ -215,26 +216,32 @@ def test_the_scenario_timeout_key_limits_a_run(fault_fmus, tmp_path, capsys):
                          ids=["SIGINT-to-the-group", "SIGINT", "SIGTERM"])
 def test_a_signal_stops_check_within_2_s_with_no_orphan_and_incomplete_outputs(
         fault_fmus, tmp_path, number, group):
-    # the vertices with M = 1.5 hang at t = 0.5 s; the two with M = 0.5 complete first: the
-    # four vertices run as two lockstep batches of two (M = 0.5, then M = 1.5), each in a
-    # child process, on the local Dask cluster
+    # the vertices with M = 1.5 hang at t = 0.5 s; the two with M = 0.5 complete: the four
+    # vertices run as two lockstep batches of two (M = 0.5 and M = 1.5), each in a child
+    # process, on the local Dask cluster
     scenario = faulty_scenario(tmp_path, fault_fmus["2.0"], "hang", M_fault=1.0)
     command = ["check", str(scenario), "--workers", "2", "--junit", "junit.xml"]
     with fmi_pd(command, tmp_path) as run:
-        # the hanging batch: the one run process left, alive for over 1.5 s (both batches start
-        # together on the two workers; the other one, of M = 0.5, may finish between two looks
-        # at it, or, on a slow machine, run for more than 1.5 s itself)
-        seen: dict[int, float] = {}
+        # the signal comes when the hanging batch is alone: the plant names its hanging thread
+        # (model.c), and the other batch's process has been seen and has ended a second ago,
+        # time for its results to reach fmi-pd (on a loaded machine either batch may start
+        # first, or the other late)
+        seen: set[int] = set()
         hanging: set[int] = set()
+        alone_since = None
         deadline = time.monotonic() + 90
-        while not hanging and time.monotonic() < deadline and run.poll() is None:
+        while time.monotonic() < deadline and run.poll() is None:
             now, alive = time.monotonic(), set(run_processes(run.pid))
-            for pid in alive:
-                seen.setdefault(pid, now)
-            hanging = {pid for pid in alive if now - seen[pid] > 1.5} if len(alive) == 1 \
-                else set()
-            time.sleep(0.05)
+            seen |= alive
+            hanging |= with_thread_named(alive - hanging, "fmi-pd-hanging")
+            if hanging and seen - hanging and alive <= hanging:
+                alone_since = alone_since or now
+                if now - alone_since > 1.0:
+                    break
+            time.sleep(0.01)
         assert hanging, "the hanging batch did not start"
+        assert seen - hanging, "the batch of M = 0.5 was never seen"
+        assert alone_since is not None, "the batch of M = 0.5 did not end"
         assert run.poll() is None
         children = set(run_processes(run.pid)) | hanging
         start = time.monotonic()

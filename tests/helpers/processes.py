@@ -11,7 +11,8 @@ import time
 from pathlib import Path
 from typing import Iterator
 
-__all__ = ["fmi_pd", "session_processes", "no_process_left", "run_processes", "peak_rss"]
+__all__ = ["fmi_pd", "session_processes", "no_process_left", "run_processes", "with_thread_named",
+           "peak_rss"]
 
 
 def _default_sigint() -> None:
@@ -73,6 +74,19 @@ def run_processes(sid: int) -> list[int]:
     processes = session_processes(sid)
     servers = {pid for pid, _, command in processes if "forkserver" in command}
     return [pid for pid, parent, _ in processes if parent in servers]
+
+
+def with_thread_named(pids: set[int], name: str) -> set[int]:
+    """Those of `pids` that have a thread named `name` (``/proc/PID/task/TID/comm``)."""
+    found = set()
+    for pid in pids:
+        try:
+            if any((task / "comm").read_text().strip() == name
+                   for task in Path(f"/proc/{pid}/task").iterdir()):
+                found.add(pid)
+        except OSError:  # it ended meanwhile
+            continue
+    return found
 
 
 def peak_rss(pid: int) -> int:

@@ -1,5 +1,8 @@
 /* A plant that fails on purpose, for the tests' fault injection (see model.toml). */
 #include <stdlib.h>
+#ifdef __linux__
+#include <sys/prctl.h>
+#endif
 
 #include "fmi_pd_model.h"
 
@@ -11,7 +14,13 @@ static void fail(int mode)
     volatile int spinning = 1;
     switch (mode) {
     case SEGFAULT: *nowhere = 1; break;
-    case HANG: while (spinning) {} break;
+    case HANG:
+#ifdef __linux__
+        /* the thread's name says it hangs, so a test can tell this process from the others */
+        prctl(PR_SET_NAME, "fmi-pd-hanging", 0, 0, 0);
+#endif
+        while (spinning) {}
+        break;
     case EXIT: _Exit(3);
     default: break;
     }
