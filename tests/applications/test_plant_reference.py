@@ -70,7 +70,7 @@ def _parameters(o, model, overrides):
 @pytest.mark.parametrize("model", list(CASES))
 def test_co_simulation_matches_solve_ivp(plant_fmus, model, h):
     rhs, states, overrides, signals = CASES[model]
-    t_end = 2.0
+    t_end = min(2.0, 200 * h)  # at most 200 steps: each is a solve_ivp of the reference
     with open_fmu(plant_fmus[model], start=overrides) as o:
         p = _parameters(o, model, overrides)
         x = np.array(o.fmu.getReal([o.vr[s] for s in states]))

@@ -73,8 +73,9 @@ def cluster(tmp_path):
         with Client(address, timeout="30s") as client:
             client.wait_for_workers(2, timeout=60)
         yield address
-    finally:
-        _stop(processes)
+    finally:  # the workers first: a worker whose scheduler is gone waits to reconnect
+        _stop(processes[1:])
+        _stop(processes[:1])
         assert all(p.poll() is not None for p in processes)
 
 

@@ -32,7 +32,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import integrate
 
 from fmi_pd.design.majorant import MajorantCurve, check_a
 from fmi_pd.errors import InputError
@@ -192,6 +191,8 @@ def settling_times(
         raise InputError(f"rho0: {rho0:.6g} is beyond the rho grid (max {curve.rho[-1]:.6g})")
     if curve(rho0) >= 0:
         raise InputError(f"rho0: chi({rho0:.6g}) >= 0, rho0 is not in (rho1, rho2)")
+    from scipy import integrate  # here: importing it takes a second
+
     times = []
     for frac in fractions:
         target = rho1 + frac * (rho0 - rho1)

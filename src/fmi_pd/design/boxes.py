@@ -27,7 +27,6 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize
 
 from fmi_pd.errors import InputError
 
@@ -266,6 +265,8 @@ def _local_extremum(
         point = start.copy()
         point[free] = z
         return sign * float(np.asarray(fun(point[None, :])).reshape(-1)[0])
+
+    from scipy import optimize  # here: importing it takes a second
 
     bounds = list(zip(domain.lower[free], domain.upper[free]))
     res = optimize.minimize(objective, start[free], method="L-BFGS-B", bounds=bounds)

@@ -22,7 +22,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize
 
 from fmi_pd.design.majorant import check_a
 from fmi_pd.errors import InputError
@@ -91,6 +90,8 @@ def stability_intervals(
     The spectral abscissa is sampled on ``n`` points and each sign change refined by
     ``brentq``. Returns ``[(k_start, k_end, stable), ...]``.
     """
+    from scipy import optimize  # here: importing it takes a second
+
     if not hi > lo:
         raise InputError(f"hi: must be > lo = {lo}, got {hi}")
     grid = np.linspace(lo, hi, int(n))

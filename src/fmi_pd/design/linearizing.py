@@ -30,7 +30,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import integrate, optimize
 
 from fmi_pd.design.majorant import check_a
 from fmi_pd.errors import InputError
@@ -72,6 +71,8 @@ def _expm(A: np.ndarray, t: np.ndarray | float) -> np.ndarray:
 
 def _l1_norm(fun, t_end: float, n_grid: int = 4000) -> float:
     """``int_0^t_end |fun(t)| dt`` of a vectorised ``fun``, split at its sign changes."""
+    from scipy import integrate, optimize  # here: importing it takes a second
+
     grid = np.linspace(0.0, t_end, n_grid)
     values = fun(grid)
     cuts = [0.0]
@@ -152,6 +153,8 @@ def linearizing_response(a: float, h: float = 1.0) -> LinearizingResponse:
 
     def gain_db(w: float) -> float:
         return float(np.log(wn2 / abs(complex(wn2 - w * w, two_zeta_wn * w))) + 0.5 * np.log(2))
+
+    from scipy import optimize  # here: importing it takes a second
 
     cutoff = optimize.brentq(gain_db, 1e-9 * wn, 10.0 * wn, xtol=1e-14 * wn)
     # Overshoot: the first maximum of the step response is where g changes sign (dy = wn2 g).

@@ -37,7 +37,6 @@ from typing import Literal, Union
 
 import numpy as np
 import scipy
-from scipy import optimize
 
 from fmi_pd.design.boxes import ParameterBox, parameter_box
 from fmi_pd.design.plant import Plant
@@ -365,6 +364,8 @@ class _Evaluator:
 
     def refine(self, s0: np.ndarray, p0: np.ndarray, sign: float) -> tuple:
         """Locally minimise ``sign * lambda`` (``lambda_min`` for +1, ``lambda_max`` for -1)."""
+        from scipy import optimize  # here: importing it takes a second
+
         nfree_s = self.sfree.size
         if nfree_s + self.pfree.size == 0:
             return s0, p0, None, 0

@@ -28,7 +28,6 @@ from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import numpy as np
-from scipy import interpolate, signal
 
 from fmi_pd.errors import InputError
 
@@ -101,6 +100,8 @@ def bessel_filter_coefficients(omega_b: float) -> tuple[float, float, float]:
     """
     if not omega_b > 0:
         raise InputError(f"omega_b: must be > 0, got {omega_b}")
+    from scipy import signal  # here: importing scipy.signal takes a second
+
     _, den = signal.bessel(3, float(omega_b), btype="low", analog=True, norm="phase")
     den = np.asarray(den, dtype=float) / den[0]
     return float(den[3]), float(den[2]), float(den[1])
@@ -224,6 +225,8 @@ class SplineReference(Reference):
 
     def __init__(self, times: np.ndarray, values: np.ndarray, degree: int) -> None:
         self.m, self.t_start, self.degree = values.shape[1], float(times[0]), degree
+        from scipy import interpolate  # here: importing scipy.interpolate takes a second
+
         self.spline = interpolate.make_interp_spline(times, values, k=degree)
         self._d1, self._d2 = self.spline.derivative(1), self.spline.derivative(2)
 

@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
-from scipy.stats import qmc
 
 from fmi_pd.children import Exit, Interrupted, run_in_children
 from fmi_pd.design import GainForm
@@ -498,6 +497,8 @@ def box_points(scenario: Scenario, samples: int = 0, seed: int = 0,
     highs = np.array([scenario.plant.uncertain[n][1] for n in names])
     points = [dict(zip(names, map(float, v))) for v in product(*zip(lows, highs))]
     if samples:
+        from scipy.stats import qmc  # here: importing scipy.stats takes a second
+
         if sampler == "uniform":
             unit = np.random.default_rng(seed).random((samples, len(names)))
         elif sampler == "lhs":
