@@ -45,6 +45,7 @@ import warnings
 from collections import OrderedDict
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -80,6 +81,17 @@ _MAX_INSTANCES = 16
 _FEW_POINTS = 64
 #: Newton iterations from the start states before a point is declared unreachable.
 _NEWTON_ITERATIONS = 50
+
+
+class _LastProbe(NamedTuple):
+    """The last probe of F and f (:meth:`FMUPlant._batch`): its points, and what it gave."""
+
+    key: tuple  # the points' bytes (y, t, dy, p, d) and the names read along
+    y: bytes
+    names: tuple[str, ...]  # the read-along names
+    F: np.ndarray
+    f: np.ndarray
+    along: np.ndarray  # the read-along values, (n, len(names))
 
 
 class _Jacobian:
@@ -326,7 +338,7 @@ class FMUPlant(Plant):
         self._u_unit = np.eye(self.r)
         self.unzipped = self.binary.unzip_dir
         self._affinity_checked = False
-        self._last: tuple | None = None
+        self._last: _LastProbe | None = None
         self._last_outputs: tuple | None = None
         self._linear_map: np.ndarray | None = None  # d(y, dy)/dx when it is constant
         self._map_tested = False
@@ -695,8 +707,8 @@ class FMUPlant(Plant):
         t, y, dy, d, p = _points(len(t), t, y, dy, d, p)
         along = self.read_along if self.probing == "batched" else ()
         key = (y.tobytes(), t.tobytes(), dy.tobytes(), p.tobytes(), d.tobytes(), along)
-        if self._last is not None and self._last[0] == key:
-            return self._last[1][:2]
+        if self._last is not None and self._last.key == key:
+            return self._last.F, self._last.f
         m, r = self.m, self.r
 
         def compute(rows: np.ndarray) -> np.ndarray:
@@ -711,10 +723,9 @@ class FMUPlant(Plant):
         kind = "F f" + "".join(f" {name}" for name in along)
         values = self._remembered(kind, np.concatenate([t[:, None], y, dy, d, p], axis=1),
                                   m * r + m + len(along), compute)
-        result = (values[:, : m * r].reshape(-1, m, r), values[:, m * r : m * r + m],
-                  values[:, m * r + m :])
-        self._last = (key, result)
-        return result[:2]
+        self._last = _LastProbe(key, key[0], along, values[:, : m * r].reshape(-1, m, r),
+                                values[:, m * r : m * r + m], values[:, m * r + m :])
+        return self._last.F, self._last.f
 
     def outputs_along(self, y: np.ndarray, names: Sequence[str]) -> np.ndarray | None:
         """The :attr:`read_along` variables `names` read by the last probe of F and f, if
@@ -726,12 +737,11 @@ class FMUPlant(Plant):
         states that a separate :meth:`outputs_many` would run again.
         """
         names = tuple(names)
-        if self._last is None or not names or names != self._last[0][5]:
+        if self._last is None or not names or names != self._last.names:
             return None
-        y = np.ascontiguousarray(y, dtype=float)
-        if y.tobytes() != self._last[0][0]:
+        if np.ascontiguousarray(y, dtype=float).tobytes() != self._last.y:
             return None
-        return self._last[1][2]
+        return self._last.along
 
     def _pointwise(self, t, y, dy, d, p) -> tuple[np.ndarray, np.ndarray]:
         """``(F, f)`` point by point (the reference of the batched probing)."""

@@ -270,12 +270,15 @@ def _region(scenario: Scenario, name: str, table: Mapping[str, Any], base: FMUPl
 class _Plants:
     """The plant FMU probed each way a design needs (at its outputs or states, with sampled
     parameters), made on first use and closed together; each keeps its probe results in
-    the probe cache's entry `cache` (when given)."""
+    the probe cache's entry `cache` (when given). For the ``g J^T`` and ``g J^-1`` forms,
+    each reads J in its probes of F (:attr:`FMUPlant.read_along`, see :func:`_form`)."""
 
     def __init__(self, fmu, scenario: Scenario, disturbance, compensation,
                  probing: str, cache: ProbeCache | None) -> None:
         self.args = (fmu, scenario.plant, disturbance, compensation)
         self.probing, self.cache = probing, cache
+        jacobian = scenario.design.form in ("jacobian_transpose", "jacobian_inverse")
+        self.read_along = tuple(scenario.plant.jacobian) if jacobian else ()
         self.made: dict[tuple, FMUPlant] = {}
 
     def get(self, at_states: bool = False, variables: tuple[str, ...] = ()) -> FMUPlant:
@@ -283,6 +286,7 @@ class _Plants:
         if key not in self.made:
             plant = self.made[key] = fmu_plant(*self.args, at_states=at_states,
                                                variables=variables, probing=self.probing)
+            plant.read_along = self.read_along
             if self.cache is not None and plant.probing == "batched":
                 plant.memo = self.cache.memo(f"at_states={at_states} "
                                              f"variables={','.join(variables)}")
@@ -310,11 +314,9 @@ def _form(spec: DesignSpec, plant: FMUPlant, scenario: Scenario):
         raise InputError(f"{scenario.path} [design] form {spec.form!r}: needs [plant] jacobian")
     center = plant.box.center
 
-    plant.read_along = tuple(names)  # J read in the probes of F (see outputs_along)
-
     def J_many(y: np.ndarray) -> np.ndarray:  # at states: y is the first half of the states
         n = len(y)
-        values = plant.outputs_along(y, names)
+        values = plant.outputs_along(y, names)  # read in the last probe of F (_Plants)
         if values is None:  # not the points of the last F: probed at y, dy = 0, p centred
             values = plant.outputs_many(np.zeros(n), y, np.zeros((n, m)),
                                         np.tile(center, (n, 1)), names)
