@@ -71,12 +71,10 @@ def _point_jacobian(beta: NDArray, L: list[float], i: int, r: float) -> NDArray:
     Turning joint j moves every link k >= j; link k contributes its length (r for link i)
     times the unit vector normal to it, (-sin theta_k, cos theta_k).
     """
-    theta = np.cumsum(beta)
-    arm = [*L[:i], r]
+    theta = np.cumsum(beta)[: i + 1]
+    contributions = np.array([*L[:i], r]) * np.array([-np.sin(theta), np.cos(theta)])
     Jv = np.zeros((2, 3), dtype=np.result_type(beta, float))
-    for j in range(i + 1):
-        for k in range(j, i + 1):
-            Jv[:, j] += arm[k] * np.array([-np.sin(theta[k]), np.cos(theta[k])])
+    Jv[:, : i + 1] = np.cumsum(contributions[:, ::-1], axis=1)[:, ::-1]  # column j: k >= j
     return Jv
 
 
