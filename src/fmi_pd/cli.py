@@ -144,8 +144,11 @@ def _cmd_check(args: argparse.Namespace) -> int:
     samples = f" + {args.samples} {args.sampler} samples (seed {args.seed})" if args.samples \
         else ""
     print(f"{scenario.name}: {len(box.runs)} points (vertices of the uncertain box{samples})")
-    for note in box.runs[0].notes if box.runs else ():
+    notes = list(dict.fromkeys(note for run in box.runs for note in run.notes))
+    for note in notes[:10]:  # the FMU blocks' (the same at every point), a point's own
         print(f"  note: {note}")
+    if len(notes) > 10:
+        print(f"  ... and {len(notes) - 10} more notes")
     for outcome, run in box.worst_cases():
         print(f"  {outcome.describe()}; worst case at {run.parameters or 'nominal'}")
     for line in box.soundness.lines():

@@ -107,3 +107,34 @@ def test_the_monitor_reduces_as_a_whole_array_does(robot):
             value, at, passed = _whole_array(check, own[:, 0], norm, i == 1, bound)
             got = outcomes[i][c]
             np.testing.assert_equal((got.value, got.time, got.passed), (value, at, passed))
+
+
+def test_a_point_whose_batches_raised_runs_on_its_own_and_says_why(tmp_path):
+    """A batch that raises (here every one, from a stand-in executor) is split until its
+    points run on their own: each still gets the verdicts of its single run, and a note that
+    says why it ran alone, which ``fmi-pd check`` prints."""
+    from fmi_pd.children import Exit
+
+    class Raising:
+        batches: list[int] = []
+
+        def run(self, scenario, batches, terms, timeout, done):
+            for k, batch in enumerate(batches):
+                self.batches.append(len(batch))
+                done(k, Exit("raised", "starts: 'plant' needs one set of start values per "
+                                       "point"))
+
+    from helpers.scenario_files import agv_scenario
+
+    short = dataclasses.replace(load_scenario(agv_scenario(tmp_path)), stop_time=0.5)
+    points = box_points(short, samples=0)[:2]
+    executor = Raising()
+    runs = check_points(short, points, batch_size=2, executor=executor)
+    assert executor.batches == [2, 1, 1]  # split down to single points
+    for point, run in zip(points, runs):
+        alone = run_scenario(short, point)
+        assert [c.value for c in run.checks] == [c.value for c in alone.checks] != []
+        assert run.notes[-1] == ("ran on its own: its lockstep batch raised: starts: 'plant' "
+                                 "needs one set of start values per point")
+    good = check_points(short, points, batch_size=2, workers=1)
+    assert all(not any("ran on its own" in n for n in r.notes) for r in good)

@@ -411,6 +411,8 @@ def check_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
     point that kills it is alone; that point is then run on its own, recording its rows to a
     file (:func:`run_points`), so its verdict names the block, the signal or exit status and
     the last completed time, and keeps its rows. Every other point keeps its own verdict.
+    A batch that raises is split the same way; a point that then runs on its own says why in
+    its notes (a batch that raises for every point would otherwise only be slow).
 
     Parameters
     ----------
@@ -430,8 +432,11 @@ def check_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
     done = [0]
     queue = batches(len(points), batch_size)
     alone: list[int] = []
+    raised: dict[int, str] = {}  # point -> the error of the last batch of it that raised
 
     def finished(indices: list[int], ended: Exit) -> None:
+        if ended.kind == "raised":
+            raised.update(dict.fromkeys(indices, str(ended.value).splitlines()[0]))
         if ended.ok:
             for i, run in zip(indices, ended.value):
                 results[i] = run
@@ -454,6 +459,9 @@ def check_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
                                 workers=workers, timeout=timeout, unbounded=unbounded,
                                 gain=gain, assumptions=assumptions)
             for i, run in zip(alone, single):
+                if i in raised:
+                    run = replace(run, notes=(*run.notes, f"ran on its own: its lockstep batch "
+                                                          f"raised: {raised[i]}"))
                 results[i] = run
                 done[0] += 1
                 if progress:
