@@ -275,3 +275,35 @@ def test_the_sphere_maximizer_is_the_global_maximum_on_the_unit_sphere():
         mu = v[k] @ (Q[k] @ v[k]) + b[k] @ v[k] / 2  # v^T (mu I - Q) v = b^T v / 2
         np.testing.assert_allclose(mu * v[k] - Q[k] @ v[k], b[k] / 2, atol=1e-9 * (1 + abs(mu)))
         assert mu >= np.linalg.eigvalsh(Q[k])[-1] - 1e-9
+
+
+def test_rho1_lies_beyond_every_point_where_the_sampled_chi_is_positive():
+    """chi is a sampled maximum, at most the true one: a point where it is > 0 proves the
+    true chi > 0 there. A search that finds chi > 0 at a rho after one where it found
+    chi <= 0 (in rho1's bracket) moves rho1 beyond it, not before."""
+    from dataclasses import replace
+
+    a, k, gamma = 5.0, 0.5, 2.0
+    curve = theorem1_majorant(a, lambda r: gamma + k * r**2, [0.0, 4.0, 8.0, 12.0])
+    root = (a - np.sqrt(a * a - 4 * k * gamma)) / (2 * k)  # 0.417
+    dip = (0.2, 0.3)  # a stretch before the root where the search "misses" the maximum
+
+    def missing(r):
+        values = np.asarray(curve.evaluate(r), float).copy()
+        values[(r > dip[0]) & (r < dip[1])] = -1.0
+        return values
+
+    b = tracking_bounds(replace(curve, evaluate=missing))
+    assert b.rho1 == pytest.approx(root, rel=1e-9)
+
+
+def test_a_rho_searched_again_is_at_least_what_it_was():
+    """Every search of eq. 51 around earlier ones starts from their optima too: chi at a rho
+    searched again, alone, is at least its value in the earlier batch (it was not, when
+    only the grid's optima were the extra starts: the root of app3_a4 moved by 4e-3)."""
+    rho = np.linspace(0.0, 4.0, 6)
+    curve = majorant_curve(PLANT77, G, REF36, 5.0, rho, tf=TF, n_samples=16, seed=2)
+    batch = np.linspace(0.05, 0.75, 8)
+    before = curve.evaluate(batch)
+    again = np.array([curve.evaluate(np.array([r]))[0] for r in batch])
+    assert np.all(again >= before)

@@ -124,11 +124,13 @@ def _roots(curve: MajorantCurve, brackets: list, refine: bool) -> list[float]:
 
     Without refinement (or ``curve.evaluate``), the linear interpolation on the grid. With
     it, each pass evaluates ``_SUBDIVISIONS`` points inside every bracket in one call of
-    ``curve.evaluate`` (one batched search), keeps the first sub-interval where ``chi``
-    changes sign the same way, and interpolates in it, until two passes agree to
-    ``curve.resolution`` (relative). After the first pass the points are spread over twice
-    the last move of the estimate around it (:func:`_inside`), when that is narrower than
-    the bracket: the bracket still holds the sign change, and shrinks faster.
+    ``curve.evaluate`` (one batched search), keeps the sub-interval of the sign change
+    that the sampled ``chi`` (a lower bound of the maximum) proves the least (after the
+    last point > 0 for ``rho1``, before the first for ``rho2``), and interpolates in it,
+    until two passes agree to ``curve.resolution`` (relative). After the first pass the
+    points are spread over twice the last move of the estimate around it
+    (:func:`_inside`), when that is narrower than the bracket: the bracket still holds the
+    sign change, and shrinks faster.
     """
     rho, chi = curve.rho, curve.chi
     lo = [[rho[i], chi[i]] for i, _, _ in brackets]
@@ -153,7 +155,12 @@ def _roots(curve: MajorantCurve, brackets: list, refine: bool) -> list[float]:
         for n, r, c in zip(active, inner, values):
             rs = np.concatenate([[lo[n][0]], r, [hi[n][0]]])
             cs = np.concatenate([[lo[n][1]], c, [hi[n][1]]])
-            k = int(np.argmax(cs > 0 if rising[n] else cs <= 0))  # the end always qualifies
+            # chi is a sampled maximum, at most the true one: where it is > 0, so is the
+            # true chi. So rho2 lies below the first point > 0 of a rising bracket, and
+            # rho1 above the last point > 0 of a falling one (a later point <= 0 of the
+            # search does not show that the true chi is <= 0 there).
+            positive = np.flatnonzero(cs > 0)  # the rising end or the falling start is
+            k = int(positive[0]) if rising[n] else int(positive[-1]) + 1
             lo[n], hi[n] = [rs[k - 1], cs[k - 1]], [rs[k], cs[k]]
             new = guess(n)
             moved[n] = abs(new - roots[n])

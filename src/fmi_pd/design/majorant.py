@@ -540,14 +540,22 @@ def majorant_curve(
     sampler = _Sampler(plant, G, reference, a, _t_range(tf, t0), u_c, velocity_noise,
                        n_samples, seed)
     chi, points = sampler.curve(rho, "eq51", n_refine)
+    known_rho, known_z = rho, points  # every rho searched so far, and its optimum
 
     def evaluate(r: np.ndarray) -> np.ndarray:
-        """``chi`` at the increasing ``r`` (one batched search), with the optima of the grid
-        points around them as extra candidates."""
+        """``chi`` at the increasing ``r`` (one batched search), with the optima of the
+        searched ``rho`` around them (of the grid and of earlier calls) as extra
+        candidates: the maximiser moves continuously with ``rho``, so a search near an
+        earlier one starts from its optimum, whatever else is in the batch."""
+        nonlocal known_rho, known_z
         r = _grid(r)
-        k = np.clip(np.searchsorted(rho, r), 1, len(rho) - 1)
+        k = np.clip(np.searchsorted(known_rho, r), 1, len(known_rho) - 1)
         near = np.unique(np.concatenate([k - 1, k]))
-        return sampler.curve(r, "eq51", n_refine, extra=points[near])[0]
+        values, z = sampler.curve(r, "eq51", n_refine, extra=known_z[near])
+        order = np.argsort(np.concatenate([known_rho, r]), kind="stable")
+        known_rho = np.concatenate([known_rho, r])[order]
+        known_z = np.concatenate([known_z, z])[order]
+        return values
 
     return MajorantCurve(a, rho, chi, chi + a * rho, "eq51", int(n_samples), evaluate,
                          SEARCH_RESOLUTION)
