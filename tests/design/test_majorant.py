@@ -286,7 +286,7 @@ def test_rho1_lies_beyond_every_point_where_the_sampled_chi_is_positive():
     a, k, gamma = 5.0, 0.5, 2.0
     curve = theorem1_majorant(a, lambda r: gamma + k * r**2, [0.0, 4.0, 8.0, 12.0])
     root = (a - np.sqrt(a * a - 4 * k * gamma)) / (2 * k)  # 0.417
-    dip = (0.2, 0.3)  # a stretch before the root where the search "misses" the maximum
+    dip = (0.05, 0.1)  # a stretch before the root where the search "misses" the maximum
 
     def missing(r):
         values = np.asarray(curve.evaluate(r), float).copy()

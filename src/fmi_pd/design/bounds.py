@@ -126,11 +126,13 @@ def _roots(curve: MajorantCurve, brackets: list, refine: bool) -> list[float]:
     it, each pass evaluates ``_SUBDIVISIONS`` points inside every bracket in one call of
     ``curve.evaluate`` (one batched search), keeps the sub-interval of the sign change
     that the sampled ``chi`` (a lower bound of the maximum) proves the least (after the
-    last point > 0 for ``rho1``, before the first for ``rho2``), and interpolates in it,
-    until two passes agree to ``curve.resolution`` (relative). After the first pass the
-    points are spread over twice the last move of the estimate around it
-    (:func:`_inside`), when that is narrower than the bracket: the bracket still holds the
-    sign change, and shrinks faster.
+    last point > 0 for ``rho1``, before the first for ``rho2``), and estimates the zero in
+    it from the cubic through the points around it (:func:`_zero_near`), until two passes
+    agree to ``curve.resolution`` (relative). The first pass in ``rho1``'s bracket
+    ``[0, r]`` puts half its points at ``r/64 .. r/8``, where rho1 often lies; the next
+    pass's points are spread around the estimate over twice its distance from the linear
+    interpolation (:func:`_inside`), when that is narrower than the bracket: the bracket
+    still holds the sign change, and shrinks faster.
     """
     rho, chi = curve.rho, curve.chi
     lo = [[rho[i], chi[i]] for i, _, _ in brackets]
@@ -144,11 +146,11 @@ def _roots(curve: MajorantCurve, brackets: list, refine: bool) -> list[float]:
     roots = [guess(n) for n in range(len(brackets))]
     if not refine or curve.evaluate is None:
         return roots
-    active, moved = list(range(len(brackets))), [np.inf] * len(brackets)
+    active, spread = list(range(len(brackets))), [np.inf] * len(brackets)
     for _ in range(_MAX_PASSES):
         if not active:
             break
-        inner = [_inside(lo[n][0], hi[n][0], roots[n], 2.0 * moved[n]) for n in active]
+        inner = [_inside(lo[n][0], hi[n][0], roots[n], 2.0 * spread[n]) for n in active]
         values = np.asarray(curve.evaluate(np.concatenate(inner)), float)
         values = np.split(values, np.cumsum([len(r) for r in inner])[:-1])
         still = []
@@ -162,19 +164,39 @@ def _roots(curve: MajorantCurve, brackets: list, refine: bool) -> list[float]:
             positive = np.flatnonzero(cs > 0)  # the rising end or the falling start is
             k = int(positive[0]) if rising[n] else int(positive[-1]) + 1
             lo[n], hi[n] = [rs[k - 1], cs[k - 1]], [rs[k], cs[k]]
-            new = guess(n)
-            moved[n] = abs(new - roots[n])
-            if moved[n] > curve.resolution * abs(new) and rs[k] > rs[k - 1] * (1 + 1e-15):
+            new = _zero_near(rs, cs, k)
+            spread[n] = max(abs(new - guess(n)), 4.0 * curve.resolution * abs(new))
+            if abs(new - roots[n]) > curve.resolution * abs(new) and \
+                    rs[k] > rs[k - 1] * (1 + 1e-15):
                 still.append(n)
             roots[n] = new
         active = still
     return roots
 
 
+def _zero_near(rs: np.ndarray, cs: np.ndarray, k: int) -> float:
+    """The zero in ``(rs[k-1], rs[k])``, where the values ``cs`` change sign: of the cubic
+    through the (at most) two points on each side, or of the line through the two ends
+    where that cubic has no single zero inside."""
+    r0, r1, c0, c1 = rs[k - 1], rs[k], cs[k - 1], cs[k]
+    linear = float(r0 - c0 * (r1 - r0) / (c1 - c0))
+    near = slice(max(0, k - 2), min(len(rs), k + 2))
+    x, y = (rs[near] - r0) / (r1 - r0), cs[near]  # the bracket is [0, 1]
+    if len(x) < 3:
+        return linear
+    zeros = np.roots(np.polyfit(x, y, len(x) - 1))
+    zeros = zeros[(np.abs(zeros.imag) < 1e-12) & (zeros.real > 0) & (zeros.real < 1)].real
+    return float(r0 + zeros[0] * (r1 - r0)) if zeros.size == 1 else linear
+
+
 def _inside(r0: float, r1: float, guess: float, width: float) -> np.ndarray:
     """``_SUBDIVISIONS`` points strictly inside ``(r0, r1)``: evenly over it, or over
     ``guess +- width`` when that is narrower."""
     if not 2.0 * width < r1 - r0:
+        if r0 == 0.0:  # rho1's bracket [0, r1]: rho1 often lies near 0, half of them there
+            half = _SUBDIVISIONS // 2
+            return np.concatenate([r1 * 2.0 ** -np.arange(half + 2, 2, -1),
+                                   np.linspace(0.0, r1, _SUBDIVISIONS - half + 2)[1:-1]])
         return np.linspace(r0, r1, _SUBDIVISIONS + 2)[1:-1]
     points = np.linspace(guess - width, guess + width, _SUBDIVISIONS)
     points = np.unique(points[(points > r0) & (points < r1)])
