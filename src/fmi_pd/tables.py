@@ -17,6 +17,8 @@ fmi_pd.errors.InputError: s.toml [design] g: missing
 
 from __future__ import annotations
 
+import json
+
 import math
 import sys
 from pathlib import Path
@@ -92,7 +94,10 @@ class Table:
         return " ".join(part for part in (self.file, table) if part)
 
     def error(self, key: str | None, message: str) -> InputError:
-        """The :class:`InputError` ``file [table] key: message``."""
+        """The :class:`InputError` ``file [table] key: message``, on one line: a key with a
+        character that is not printable (a newline, say) is shown quoted and escaped."""
+        if key and not key.isprintable():
+            key = json.dumps(key)
         return InputError(f"{self.where} {key}: {message}" if key else f"{self.where}: {message}")
 
     def expected(self, key: str, what: str, value: Any) -> InputError:

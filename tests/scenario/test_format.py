@@ -183,3 +183,22 @@ def test_shipped_scenarios_with_values_of_any_type_load_or_are_refused(name, dat
         check_runnable(load_scenario(path))
     except InputError as exc:
         assert "\n" not in str(exc), str(exc)
+
+
+def test_a_key_with_a_newline_is_named_on_one_line():
+    """Found by the property test above: the unknown key ``"\\n"`` split its message."""
+    with pytest.raises(InputError) as refused:
+        scenario_from_dict({"scenario": {"\n": False}}, Path("fuzz.toml"))
+    assert str(refused.value).startswith('fuzz.toml [scenario] "\\n": unknown key')
+    assert "\n" not in str(refused.value)
+
+
+def test_a_bessel_cutoff_beyond_a_million_rad_s_is_refused_by_name():
+    """Found by the property test above: omega_b = 1e308 overflowed inside scipy's filter
+    design (omega_b^3) instead of naming the key."""
+    import tomllib
+
+    document = tomllib.loads((SCENARIOS / "app4_a5.toml").read_text())
+    document["reference"]["omega_b"] = 1e308
+    with pytest.raises(InputError, match=r"x\.toml \[reference\] omega_b: must be <= 1e\+06"):
+        scenario_from_dict(document, Path("x.toml"))

@@ -32,6 +32,7 @@ import numpy as np
 from fmi_pd.errors import InputError
 
 __all__ = [
+    "MAX_OMEGA_B",
     "ReferenceSample",
     "Reference",
     "bessel_filter_coefficients",
@@ -85,6 +86,11 @@ class Reference(abc.ABC):
         return out
 
 
+#: The largest Bessel cutoff taken [rad/s]: a filter a million times faster than a second
+#: is no reference filter, and near 1e103 its coefficient omega_b^3 overflows.
+MAX_OMEGA_B = 1e6
+
+
 def bessel_filter_coefficients(omega_b: float) -> tuple[float, float, float]:
     """Coefficients ``f1, f2, f3`` of the filter of eq. 19 for a Bessel cutoff ``omega_b``.
 
@@ -100,6 +106,8 @@ def bessel_filter_coefficients(omega_b: float) -> tuple[float, float, float]:
     """
     if not omega_b > 0:
         raise InputError(f"omega_b: must be > 0, got {omega_b}")
+    if not omega_b <= MAX_OMEGA_B:
+        raise InputError(f"omega_b: must be at most {MAX_OMEGA_B:g} rad/s, got {omega_b}")
     from scipy import signal  # here: importing scipy.signal takes a second
 
     _, den = signal.bessel(3, float(omega_b), btype="low", analog=True, norm="phase")

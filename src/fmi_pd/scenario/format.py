@@ -81,6 +81,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
 
+from fmi_pd.design.references import MAX_OMEGA_B
 from fmi_pd.errors import InputError
 from fmi_pd.plant.mapping import PlantMapping, mapping_from_table
 from fmi_pd.scenario.expressions import parse_expression
@@ -291,7 +292,7 @@ def _reference(table: Table, m: int) -> ReferenceSpec:
                                         f"time, one column per output)")
         spec["values"] = values
         if kind == "bessel":
-            spec["omega_b"] = table.float("omega_b", positive=True)
+            spec["omega_b"] = table.float("omega_b", positive=True, maximum=MAX_OMEGA_B)
         else:
             spec["degree"] = table.int("degree", 3, minimum=2, maximum=3)
     else:
