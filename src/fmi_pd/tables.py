@@ -18,7 +18,6 @@ fmi_pd.errors.InputError: s.toml [design] g: missing
 from __future__ import annotations
 
 import json
-
 import math
 import sys
 from pathlib import Path

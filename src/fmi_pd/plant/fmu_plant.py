@@ -83,15 +83,24 @@ _FEW_POINTS = 64
 _NEWTON_ITERATIONS = 50
 
 
+class _ProbeKey(NamedTuple):
+    """The points of a probe of F and f (their bytes) and the names read along."""
+
+    y: bytes
+    t: bytes
+    dy: bytes
+    p: bytes
+    d: bytes
+    names: tuple[str, ...]
+
+
 class _LastProbe(NamedTuple):
     """The last probe of F and f (:meth:`FMUPlant._batch`): its points, and what it gave."""
 
-    key: tuple  # the points' bytes (y, t, dy, p, d) and the names read along
-    y: bytes
-    names: tuple[str, ...]  # the read-along names
+    key: _ProbeKey
     F: np.ndarray
     f: np.ndarray
-    along: np.ndarray  # the read-along values, (n, len(names))
+    along: np.ndarray  # the read-along values, (n, len(key.names))
 
 
 class _Jacobian:
@@ -706,7 +715,7 @@ class FMUPlant(Plant):
     def _batch(self, t, y, dy, d, p) -> tuple[np.ndarray, np.ndarray]:
         t, y, dy, d, p = _points(len(t), t, y, dy, d, p)
         along = self.read_along if self.probing == "batched" else ()
-        key = (y.tobytes(), t.tobytes(), dy.tobytes(), p.tobytes(), d.tobytes(), along)
+        key = _ProbeKey(y.tobytes(), t.tobytes(), dy.tobytes(), p.tobytes(), d.tobytes(), along)
         if self._last is not None and self._last.key == key:
             return self._last.F, self._last.f
         m, r = self.m, self.r
@@ -723,7 +732,7 @@ class FMUPlant(Plant):
         kind = "F f" + "".join(f" {name}" for name in along)
         values = self._remembered(kind, np.concatenate([t[:, None], y, dy, d, p], axis=1),
                                   m * r + m + len(along), compute)
-        self._last = _LastProbe(key, key[0], along, values[:, : m * r].reshape(-1, m, r),
+        self._last = _LastProbe(key, values[:, : m * r].reshape(-1, m, r),
                                 values[:, m * r : m * r + m], values[:, m * r + m :])
         return self._last.F, self._last.f
 
@@ -737,9 +746,9 @@ class FMUPlant(Plant):
         states that a separate :meth:`outputs_many` would run again.
         """
         names = tuple(names)
-        if self._last is None or not names or names != self._last.names:
+        if self._last is None or not names or names != self._last.key.names:
             return None
-        if np.ascontiguousarray(y, dtype=float).tobytes() != self._last.y:
+        if np.ascontiguousarray(y, dtype=float).tobytes() != self._last.key.y:
             return None
         return self._last.along
 

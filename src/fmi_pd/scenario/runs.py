@@ -436,7 +436,7 @@ def check_points(scenario: Scenario, points: Sequence[Mapping[str, float]],
 
     def finished(indices: list[int], ended: Exit) -> None:
         if ended.kind == "raised":
-            raised.update(dict.fromkeys(indices, str(ended.value).splitlines()[0]))
+            raised.update(dict.fromkeys(indices, str(ended.value).partition("\n")[0]))
         if ended.ok:
             for i, run in zip(indices, ended.value):
                 results[i] = run
